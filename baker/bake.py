@@ -1,0 +1,307 @@
+"""The bake: a visible sequence of named, timed stages.
+
+    unwrap -> rasterise -> height buffer -> covered -> search + integrate -> dilate -> export
+
+:func:`bake` is a plain function of a :class:`~baker.scene.Scene` and a
+:class:`~baker.config.BakeConfig`: no global state, no printing.  Progress
+goes to an optional callback as :class:`StageEvent` objects.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import __version__
+from .atomic import write_bytes_atomic
+from .config import BakeConfig
+from .dilate import dilate_charts
+from .errors import BakerError
+from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
+from .horizon import direction_offsets, horizon_elevation, receiver_points
+from .raster import Texels, rasterize_atlas
+from .rays import RayScene
+from .scene import Scene
+from .sky import sky_visibility
+from .unwrap import Atlas, unwrap
+
+#: texels per horizon-search chunk: bounds the (chunk, K) elevation array
+SEARCH_CHUNK = 1 << 16
+#: empty cells kept around the scene in the height buffer (more than any receiver offset)
+BUFFER_MARGIN_CELLS = 4
+
+
+@dataclass
+class StageEvent:
+    """Progress of one stage: ``kind`` is 'start', 'progress' (done of total) or 'end'."""
+
+    stage: str
+    kind: str
+    done: int = 0
+    total: int = 0
+    seconds: float = 0.0
+
+
+ProgressCallback = Callable[[StageEvent], None]
+
+
+@dataclass
+class BakeResult:
+    """Everything a bake produced.
+
+    Attributes
+    ----------
+    texels : Texels
+        The baked texels (flat arrays, positions relative to ``centre``).
+    centre : (3,) float64
+        World position the texel positions are relative to.
+    visibility : (N,) float64
+        Sky visibility per texel in [0, 1] (before the sky colour).
+    covered : (N,) bool
+        Texels with geometry straight above them (eaves, arches, undersides):
+        the height buffer cannot model their sky, so they are approximate.
+    pages : (P, H, W, 4) float32
+        Dilated atlas pages: RGB = visibility * sky colour, A = coverage.
+    page_visibility : (P, H, W) float32
+        Dilated visibility (grey, no sky colour): the glTF's occlusion PNG.
+    report : dict
+        The content of ``<stem>.bake.json``.
+    """
+
+    scene: Scene
+    config: BakeConfig
+    atlas: Atlas
+    texels: Texels
+    centre: np.ndarray
+    buffer: HeightBuffer
+    visibility: np.ndarray
+    covered: np.ndarray
+    pages: np.ndarray
+    page_visibility: np.ndarray
+    report: dict = field(default_factory=dict)
+
+
+class _Stages:
+    """Times named stages and forwards progress to the callback."""
+
+    def __init__(self, callback: ProgressCallback | None):
+        self.callback = callback or (lambda event: None)
+        self.seconds: dict[str, float] = {}
+
+    @contextlib.contextmanager
+    def __call__(self, name: str):
+        self.callback(StageEvent(name, "start"))
+        start = time.perf_counter()
+        yield lambda done, total: self.callback(StageEvent(name, "progress", done, total))
+        self.seconds[name] = time.perf_counter() - start
+        self.callback(StageEvent(name, "end", seconds=self.seconds[name]))
+
+
+def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | None = None,
+         cache_dir: str | Path | None = None,
+         progress: ProgressCallback | None = None) -> BakeResult:
+    """Bake the sky-visibility lightmap of a scene.
+
+    Parameters
+    ----------
+    scene : Scene
+    config : BakeConfig, optional
+        Defaults to ``BakeConfig()``.
+    out_dir : path-like, optional
+        When given, the export stage writes ``<stem>.lightmap.<page>.exr``,
+        ``<stem>.glb`` and ``<stem>.bake.json`` there (atomically).
+    cache_dir : path-like, optional
+        Unwrap cache folder; None disables caching.
+    progress : callable, optional
+        Receives a :class:`StageEvent` at the start and end of each stage
+        and as long stages advance.
+    """
+    config = config or BakeConfig()
+    stage = _Stages(progress)
+    atlas_opt, horizon_opt, sky_opt = config.atlas, config.horizon, config.sky
+
+    world = [inst.world_vertices() for inst in scene.instances]
+    points = np.concatenate(world)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre = (lo + hi) / 2  # all later geometry is relative to this, in float64
+
+    with stage("unwrap"):
+        atlas = unwrap([(v - centre, inst.faces) for v, inst in zip(world, scene.instances)],
+                       atlas_opt.texels_per_unit, atlas_opt.max_page_size, atlas_opt.padding,
+                       cache_dir=cache_dir)
+
+    with stage("rasterise"):
+        corners, corner_normals, face_page, face_chart, face_instance = _atlas_faces(
+            scene, world, atlas, centre)
+        texels = rasterize_atlas(
+            np.concatenate([uv.uv[uv.faces] for uv in atlas.meshes]), face_page, corners,
+            corner_normals, atlas.pages, atlas.width, atlas.height)
+        if len(texels) == 0:
+            raise BakerError(f"{scene.name}: no lightmap texel is covered by geometry; "
+                             "raise atlas.texels_per_unit")
+
+    with stage("height buffer"):
+        buffer, buffer_info = _height_buffer(corners, lo - centre, hi - centre, config)
+
+    with stage("covered"):
+        extent = float(np.linalg.norm(hi - lo))
+        ray_eps = 1e-3 * buffer.cell_size + 4e-6 * extent
+        covered = RayScene(corners).occluded(
+            texels.position + texels.normal * ray_eps,
+            np.broadcast_to(np.array([0.0, 0.0, 1.0]), texels.position.shape))
+
+    with stage("search") as advance:
+        k = horizon_opt.directions
+        texel_ids = (texels.page.astype(np.int64) * atlas.height + texels.y) * atlas.width \
+            + texels.x
+        phi0 = direction_offsets(texel_ids, k)
+        receivers = receiver_points(texels.position, texels.normal, buffer.cell_size)
+        visibility = np.empty(len(texels))
+        n = len(texels)
+        search_start = time.perf_counter()
+        for start in range(0, n, SEARCH_CHUNK):
+            part = slice(start, min(n, start + SEARCH_CHUNK))
+            elevation = horizon_elevation(buffer, receivers[part], texels.normal[part],
+                                          phi0[part], k, horizon_opt.search)
+            visibility[part] = sky_visibility(elevation, texels.normal[part], phi0[part],
+                                              sky_opt.weighting)
+            advance(part.stop, n)
+        search_seconds = time.perf_counter() - search_start
+
+    with stage("dilate"):
+        shape = (atlas.pages, atlas.height, atlas.width)
+        colour = np.asarray(sky_opt.sky_color, np.float32)
+        values = np.zeros(shape + (4,), np.float32)
+        values[texels.page, texels.y, texels.x, :3] = visibility[:, None] * colour
+        values[texels.page, texels.y, texels.x, 3] = visibility
+        chart = np.full(shape, -1, np.int64)
+        chart[texels.page, texels.y, texels.x] = face_chart[texels.face]
+        values, _ = dilate_charts(values, chart, atlas_opt.padding)
+        pages = values.copy()
+        pages[..., 3] = 0.0
+        pages[texels.page, texels.y, texels.x, 3] = 1.0
+        page_visibility = values[..., 3]
+
+    result = BakeResult(scene=scene, config=config, atlas=atlas, texels=texels, centre=centre,
+                        buffer=buffer, visibility=visibility, covered=covered, pages=pages,
+                        page_visibility=page_visibility)
+    result.report = _report(result, face_instance, buffer_info, search_seconds, stage.seconds)
+    if out_dir is not None:
+        with stage("export"):
+            result.report["files"] = write_outputs(result, out_dir)
+        result.report["seconds"] = dict(stage.seconds)
+        _write_report(result, out_dir)
+    return result
+
+
+def _atlas_faces(scene: Scene, world: list[np.ndarray], atlas: Atlas, centre: np.ndarray):
+    """Per-face arrays over all instances in the atlas's vertex layout."""
+    corners, normals, pages, charts, owner = [], [], [], [], []
+    for index, (inst, verts, uv) in enumerate(zip(scene.instances, world, atlas.meshes)):
+        tri = (verts[uv.source_vertex] - centre)[uv.faces]
+        corners.append(tri)
+        vertex_normals = inst.world_normals()
+        if vertex_normals is None:  # flat shading: the face normal at every corner
+            face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            normals.append(np.repeat(face_n[:, None], 3, axis=1))
+        else:
+            normals.append(vertex_normals[uv.source_vertex][uv.faces])
+        pages.append(uv.page[uv.faces[:, 0]])
+        charts.append(uv.chart[uv.faces[:, 0]])
+        owner.append(np.full(len(uv.faces), index))
+    return (np.concatenate(corners), np.concatenate(normals), np.concatenate(pages),
+            np.concatenate(charts), np.concatenate(owner))
+
+
+def _height_buffer(corners: np.ndarray, lo: np.ndarray, hi: np.ndarray, config: BakeConfig):
+    """Choose the cell size within the memory bound, then build the buffer."""
+    opt = config.horizon
+    cell = opt.cell_size or 1.0 / config.atlas.texels_per_unit
+    max_cells = opt.max_buffer_mb * 2**20 / BYTES_PER_CELL
+
+    def grid(c):
+        return buffer_grid(lo[:2], hi[:2], c, BUFFER_MARGIN_CELLS)
+
+    origin, shape = grid(cell)
+    capped = shape[0] * shape[1] > max_cells
+    while shape[0] * shape[1] > max_cells:
+        cell *= max(1.01, np.sqrt(shape[0] * shape[1] / max_cells))
+        origin, shape = grid(cell)
+    buffer = build_height_buffer(corners, origin, cell, shape)
+    info = {"cell_size": cell, "rows": shape[0], "columns": shape[1],
+            "levels": len(buffer.levels), "megabytes": round(buffer.nbytes / 2**20, 3),
+            "max_megabytes": opt.max_buffer_mb, "capped_by_memory_bound": bool(capped)}
+    return buffer, info
+
+
+def _stats(values: np.ndarray) -> dict:
+    if len(values) == 0:
+        return {"count": 0}
+    p = np.percentile(values, [5, 50, 95])
+    return {"count": int(len(values)), "mean": float(values.mean()), "min": float(values.min()),
+            "p05": float(p[0]), "median": float(p[1]), "p95": float(p[2]),
+            "max": float(values.max())}
+
+
+def _report(result: BakeResult, face_instance: np.ndarray, buffer_info: dict,
+            search_seconds: float, seconds: dict) -> dict:
+    texels, atlas, scene = result.texels, result.atlas, result.scene
+    instance = face_instance[texels.face]
+    queries = len(texels) * result.config.horizon.directions
+    return {
+        "baker_version": __version__,
+        "scene": scene.name,
+        "settings": result.config.to_dict(),
+        "seconds": dict(seconds),
+        "texels": {"baked": len(texels), "covered": int(result.covered.sum()),
+                   "partial": int((~texels.centre_inside).sum()),
+                   "degenerate_faces": texels.degenerate_faces},
+        "atlas": {"pages": atlas.pages, "width": atlas.width, "height": atlas.height,
+                  "utilization": atlas.utilization, "from_cache": atlas.cached},
+        "height_buffer": buffer_info,
+        "search": {"directions": result.config.horizon.directions,
+                   "mode": result.config.horizon.search, "queries": queries,
+                   "seconds": search_seconds,
+                   "queries_per_second": queries / search_seconds if search_seconds else None},
+        "skipped_meshes": list(scene.skipped_meshes),
+        "visibility": _stats(result.visibility),
+        "meshes": {inst.name: _stats(result.visibility[instance == i])
+                   for i, inst in enumerate(scene.instances)},
+    }
+
+
+def output_names(stem: str, pages: int) -> dict[str, object]:
+    """File names a bake writes into its output folder."""
+    return {"exr": [f"{stem}.lightmap.{p}.exr" for p in range(pages)],
+            "glb": f"{stem}.glb", "report": f"{stem}.bake.json"}
+
+
+def write_outputs(result: BakeResult, out_dir: str | Path) -> dict[str, object]:
+    """Write the EXR pages and the glb of a bake; returns the file names written."""
+    from .gltf import write_glb
+    from .images import encode_png, write_exr
+
+    out = Path(out_dir)
+    names = output_names(result.scene.name, result.atlas.pages)
+    cfg = result.config
+    header = {"version": __version__, "settings": json.dumps(cfg.to_dict(), sort_keys=True),
+              "directions": cfg.horizon.directions, "search": cfg.horizon.search,
+              "weighting": cfg.sky.weighting, "cell_size": float(result.buffer.cell_size),
+              "texels_per_unit": float(cfg.atlas.texels_per_unit)}
+    for page, name in enumerate(names["exr"]):
+        write_exr(out / name, result.pages[page], cfg.output.exr_dtype,
+                  dict(header, page=page, pages=result.atlas.pages))
+    pngs = [encode_png(result.page_visibility[p]) for p in range(result.atlas.pages)]
+    write_glb(out / names["glb"], result.scene, result.atlas, pngs, names["exr"])
+    return names
+
+
+def _write_report(result: BakeResult, out_dir: str | Path) -> None:
+    path = Path(out_dir) / output_names(result.scene.name, result.atlas.pages)["report"]
+    write_bytes_atomic(path, (json.dumps(result.report, indent=2) + "\n").encode())

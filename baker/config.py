@@ -1,0 +1,224 @@
+"""Bake configuration: one dataclass per section, validated once at the edge.
+
+The schema is the same for a YAML file, for ``--set`` overrides and (later)
+for each job of a batch file::
+
+    scene:   {up_axis: y, scale: 1.0}
+    atlas:   {texels_per_unit: 2.0, max_page_size: 2048, padding: 2}
+    horizon: {directions: 16, search: hierarchical, cell_size: null, max_buffer_mb: 512}
+    sky:     {weighting: cosine, sky_color: [1, 1, 1]}
+    output:  {exr_dtype: half}
+
+Every key is unique across sections, so an override may name it bare
+(``directions=64``) or dotted (``horizon.directions=64``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from .errors import ConfigError
+
+
+def _number(lo=None, hi=None, *, integer=False, lo_open=False, optional=False, doc=""):
+    """Field metadata for a bounded number (``optional`` admits null = automatic)."""
+    return {"kind": "int" if integer else "float", "lo": lo, "hi": hi,
+            "lo_open": lo_open, "optional": optional, "doc": doc}
+
+
+def _choice(*choices, doc=""):
+    return {"kind": "choice", "choices": choices, "doc": doc}
+
+
+def _color(doc=""):
+    return {"kind": "color", "doc": doc}
+
+
+@dataclass(frozen=True)
+class SceneOptions:
+    """How the scene file is interpreted."""
+
+    up_axis: str = field(default="y", metadata=_choice("y", "z", doc="the file's up axis"))
+    scale: float = field(default=1.0, metadata=_number(0.0, lo_open=True,
+                                                        doc="metres per file unit"))
+
+
+@dataclass(frozen=True)
+class AtlasOptions:
+    """Lightmap UV layout (xatlas)."""
+
+    texels_per_unit: float = field(default=2.0, metadata=_number(0.0, lo_open=True,
+                                                                  doc="lightmap texels per metre"))
+    max_page_size: int = field(default=2048, metadata=_number(16, 16384, integer=True,
+                                                               doc="largest atlas page side, texels"))
+    padding: int = field(default=2, metadata=_number(2, 64, integer=True,
+                                                     doc="texels between charts"))
+
+
+@dataclass(frozen=True)
+class HorizonOptions:
+    """Height buffer and horizon search."""
+
+    directions: int = field(default=16, metadata=_number(1, 1024, integer=True,
+                                                         doc="azimuths per texel"))
+    search: str = field(default="hierarchical", metadata=_choice("hierarchical", "brute"))
+    cell_size: float | None = field(default=None, metadata=_number(
+        0.0, lo_open=True, optional=True, doc="height-buffer cell side in metres (null: one texel)"))
+    max_buffer_mb: float = field(default=512.0, metadata=_number(
+        1.0, doc="memory bound of the height buffer and its pyramid, MiB"))
+
+
+@dataclass(frozen=True)
+class SkyOptions:
+    """The sky being integrated over the horizon profile."""
+
+    weighting: str = field(default="cosine", metadata=_choice("cosine", "solid_angle"))
+    sky_color: tuple[float, float, float] = field(default=(1.0, 1.0, 1.0), metadata=_color(
+        "linear RGB radiance of the uniform sky"))
+
+
+@dataclass(frozen=True)
+class OutputOptions:
+    """Output file formats."""
+
+    exr_dtype: str = field(default="half", metadata=_choice("half", "float"))
+
+
+@dataclass(frozen=True)
+class BakeConfig:
+    """Every setting of one bake."""
+
+    scene: SceneOptions = field(default_factory=SceneOptions)
+    atlas: AtlasOptions = field(default_factory=AtlasOptions)
+    horizon: HorizonOptions = field(default_factory=HorizonOptions)
+    sky: SkyOptions = field(default_factory=SkyOptions)
+    output: OutputOptions = field(default_factory=OutputOptions)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Plain nested dict (JSON/YAML ready)."""
+        return {name: {k: (list(v) if isinstance(v, tuple) else v)
+                       for k, v in dataclasses.asdict(getattr(self, name)).items()}
+                for name in SECTIONS}
+
+
+SECTIONS: dict[str, type] = {
+    "scene": SceneOptions,
+    "atlas": AtlasOptions,
+    "horizon": HorizonOptions,
+    "sky": SkyOptions,
+    "output": OutputOptions,
+}
+
+#: bare key -> section, for ``--set key=value``
+KEY_SECTION = {f.name: s for s, cls in SECTIONS.items() for f in dataclasses.fields(cls)}
+
+
+def _suggest(word: str, options) -> str:
+    close = difflib.get_close_matches(word, list(options), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _describe(meta: dict) -> str:
+    kind = meta["kind"]
+    if kind == "choice":
+        return "one of " + ", ".join(meta["choices"])
+    if kind == "color":
+        return "three non-negative numbers [r, g, b]"
+    lo, hi = meta["lo"], meta["hi"]
+    what = "an integer" if kind == "int" else "a number"
+    if lo is not None:
+        what += f" {'>' if meta['lo_open'] else '>='} {lo}"
+    if hi is not None:
+        what += f" and <= {hi}"
+    if meta.get("optional"):
+        what += " or null"
+    return what
+
+
+def _validate_value(meta: dict, value: Any):
+    """Return the value converted to its field type, or None if it is invalid."""
+    kind = meta["kind"]
+    if kind == "choice":
+        return value if isinstance(value, str) and value in meta["choices"] else None
+    if kind == "color":
+        if (isinstance(value, (list, tuple)) and len(value) == 3
+                and all(isinstance(c, (int, float)) and not isinstance(c, bool) and c >= 0
+                        for c in value)):
+            return tuple(float(c) for c in value)
+        return None
+    if value is None:
+        return None if not meta.get("optional") else _NULL
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    if kind == "int":
+        if isinstance(value, float) and not value.is_integer():
+            return None
+        value = int(value)
+    else:
+        value = float(value)
+    if value != value:  # NaN
+        return None
+    lo, hi = meta["lo"], meta["hi"]
+    if lo is not None and (value <= lo if meta["lo_open"] else value < lo):
+        return None
+    if hi is not None and value > hi:
+        return None
+    return value
+
+
+_NULL = object()
+
+
+def config_from_dict(data: Mapping[str, Any] | None, source: str = "config") -> BakeConfig:
+    """Validate a nested mapping (as read from YAML) into a :class:`BakeConfig`.
+
+    Raises :class:`ConfigError` naming ``source``, the key and what it accepts.
+    """
+    if data is None:
+        return BakeConfig()
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{source}: the top level must be a mapping of sections "
+                          f"({', '.join(SECTIONS)})")
+    sections = {}
+    for name, body in data.items():
+        if name not in SECTIONS:
+            hint = (f" ('{name}' belongs in section '{KEY_SECTION[name]}')"
+                    if name in KEY_SECTION else _suggest(str(name), SECTIONS))
+            raise ConfigError(f"{source}: unknown section '{name}'{hint}; "
+                              f"sections are {', '.join(SECTIONS)}")
+        cls = SECTIONS[name]
+        if body is None:
+            body = {}
+        if not isinstance(body, Mapping):
+            raise ConfigError(f"{source}: section '{name}' must be a mapping of keys")
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        values = {}
+        for key, value in body.items():
+            if key not in fields:
+                raise ConfigError(f"{source}: unknown key '{name}.{key}'{_suggest(str(key), fields)};"
+                                  f" keys of '{name}' are {', '.join(fields)}")
+            meta = fields[key].metadata
+            checked = _validate_value(meta, value)
+            if checked is None:
+                raise ConfigError(f"{source}: {name}.{key} = {value!r} is invalid; "
+                                  f"expected {_describe(meta)}")
+            values[key] = None if checked is _NULL else checked
+        sections[name] = cls(**values)
+    return BakeConfig(**sections)
+
+
+def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any],
+                    source: str = "--set") -> dict[str, Any]:
+    """Merge ``{'key' or 'section.key': value}`` into a nested mapping (copied)."""
+    merged = {k: dict(v or {}) for k, v in (data or {}).items()}
+    for dotted, value in overrides.items():
+        section, _, key = dotted.rpartition(".")
+        if not section:
+            if key not in KEY_SECTION:
+                raise ConfigError(f"{source}: unknown key '{key}'{_suggest(key, KEY_SECTION)}")
+            section = KEY_SECTION[key]
+        merged.setdefault(section, {})[key] = value
+    return merged

@@ -1,0 +1,22 @@
+"""Errors that a user can fix.
+
+Every exception raised for bad input derives from :class:`BakerError`; the
+command line prints its message on one line and exits non-zero.  Anything
+else escaping the library is a bug and keeps its traceback.
+"""
+
+
+class BakerError(Exception):
+    """A problem with the user's input or environment, with a one-line message."""
+
+
+class ConfigError(BakerError):
+    """A configuration file or override is invalid."""
+
+
+class SceneError(BakerError):
+    """A scene file cannot be read or holds nothing to bake."""
+
+
+class UnwrapError(BakerError):
+    """The lightmap unwrap (xatlas) failed."""

@@ -1,0 +1,246 @@
+"""Horizon search over the height buffer (DESIGN.md section 2).
+
+For every receiver and each of K azimuths the search returns the elevation of
+the horizon, already clamped below by the receiver's tangent plane and by 0
+(the lower limit of the sky it can see).  Two traversals give bit-identical
+results:
+
+* ``brute``: a 2-D DDA over every level-0 cell the ray crosses;
+* ``hierarchical``: the same DDA, but whole pyramid blocks whose bound cannot
+  beat the best tangent so far are jumped over.
+
+Both evaluate a crossed level-0 cell as a solid column seen at the middle of
+the ray's crossing, ``(H - z) / t_mid``.  The hierarchical bound uses the
+ray's entry into the block (or its exit when the block is below the
+receiver), which bounds every such value, and the jump lands on exactly the
+cell the DDA would reach next, because both compute every crossing time from
+the same boundary index with the same tie rule (an x crossing goes first).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .heightbuffer import HeightBuffer
+
+SEARCH_MODES = ("hierarchical", "brute")
+
+# relative margin on the skip and early-out tests: a block is jumped only when
+# its bound is below the best tangent by more than float rounding, so rounding
+# can never make the two traversals disagree
+_MARGIN = 1e-9
+
+
+def receiver_points(points: np.ndarray, normals: np.ndarray, cell_size: float) -> np.ndarray:
+    """Offset receivers along their normals before the search.
+
+    The offset is ``cell_size * (1e-3 + sqrt(2) * n_h)`` with n_h the
+    horizontal part of the normal.  The sqrt(2) cell term is a slope-scaled
+    bias, as in shadow mapping: a solid-column cell of a sloped surface
+    reaches up to a cell diagonal times the slope above the surface under the
+    ray, and a receiver on a wall must leave the wall's own columns.  Level
+    ground gets only the small epsilon, so horizons over flat ground stay exact.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+    normals : (N, 3) float64, unit
+    cell_size : float, metres
+    """
+    nh = np.hypot(normals[:, 0], normals[:, 1])
+    offset = cell_size * (1e-3 + np.sqrt(2.0) * nh)
+    return points + normals * offset[:, None]
+
+
+def direction_offsets(texel_ids: np.ndarray, directions: int) -> np.ndarray:
+    """Per-texel rotation of the direction set, in [0, 2 pi / K) radians.
+
+    A deterministic integer hash (splitmix64) of the texel id: the paper's
+    banding along K fixed azimuths turns into fine noise, and a bake is
+    reproducible bit for bit.
+    """
+    z = np.asarray(texel_ids, np.uint64) + np.uint64(0x9E3779B97F4A7C15)
+    with np.errstate(over="ignore"):
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        z = z ^ (z >> np.uint64(31))
+    unit = (z >> np.uint64(11)).astype(np.float64) / float(1 << 53)
+    return unit * (2.0 * np.pi / directions)
+
+
+def horizon_elevation(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarray,
+                      phi0: np.ndarray, directions: int, search: str = "hierarchical"
+                      ) -> np.ndarray:
+    """Horizon elevation per receiver and azimuth.
+
+    Parameters
+    ----------
+    buffer : HeightBuffer
+    points : (N, 3) float64
+        Receivers (already offset, see :func:`receiver_points`), metres,
+        same frame as the buffer.
+    normals : (N, 3) float64
+        Unit normals; they set the tangent-plane lower limit per azimuth.
+    phi0 : (N,) float64
+        Azimuth of direction 0 per receiver, radians (x axis = 0, counter-
+        clockwise); direction k is ``phi0 + 2 pi k / K``.
+    directions : int
+        K, the number of azimuths.
+    search : {'hierarchical', 'brute'}
+
+    Returns
+    -------
+    (N, K) float32
+        ``max(horizon, tangent plane, 0)`` in radians, in [0, pi/2].  Pi/2
+        means no sky at all in that azimuth.
+
+    Notes
+    -----
+    Receivers are processed in Morton order of their buffer cell (spatial
+    locality keeps the pyramid in cache); results come back in input order.
+    """
+    if search not in SEARCH_MODES:
+        raise ValueError(f"search must be one of {SEARCH_MODES}, got {search!r}")
+    points = np.ascontiguousarray(points, np.float64)
+    normals = np.ascontiguousarray(normals, np.float64)
+    n = len(points)
+    out = np.empty((n, directions), np.float32)
+    if n == 0:
+        return out
+    values, offsets, widths, heights = buffer.flat()
+    gx = (points[:, 0] - buffer.origin[0]) / buffer.cell_size
+    gy = (points[:, 1] - buffer.origin[1]) / buffer.cell_size
+    order = np.argsort(_morton(gx, gy), kind="stable")
+    sorted_out = np.empty_like(out)
+    _search(values, offsets, widths, heights, buffer.cell_size, gx[order], gy[order],
+            points[order, 2], normals[order], np.ascontiguousarray(phi0, np.float64)[order],
+            directions, search == "hierarchical", sorted_out)
+    out[order] = sorted_out
+    return out
+
+
+def _morton(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+    """Morton (Z-order) code of integer cell coordinates (16 bits each)."""
+    def spread(v):
+        v = np.clip(v, 0, 65535).astype(np.uint64)
+        v = (v | (v << np.uint64(8))) & np.uint64(0x00FF00FF)
+        v = (v | (v << np.uint64(4))) & np.uint64(0x0F0F0F0F)
+        v = (v | (v << np.uint64(2))) & np.uint64(0x33333333)
+        return (v | (v << np.uint64(1))) & np.uint64(0x55555555)
+    return spread(np.floor(gx)) | (spread(np.floor(gy)) << np.uint64(1))
+
+
+@numba.njit(parallel=True, cache=True)
+def _search(values, offsets, widths, heights, cell, gx, gy, gz, normals, phi0, K,
+            hierarchical, out):
+    dphi = 2.0 * np.pi / K
+    top = len(widths) - 1
+    mroot = values[offsets[top]]
+    for n in numba.prange(len(gx)):
+        ox = gx[n]
+        oy = gy[n]
+        # never start exactly on a cell boundary (a zero crossing time)
+        if ox == np.floor(ox):
+            ox += 1e-7
+        if oy == np.floor(oy):
+            oy += 1e-7
+        nx, ny, nz = normals[n, 0], normals[n, 1], normals[n, 2]
+        for k in range(K):
+            phi = phi0[n] + k * dphi
+            dx = np.cos(phi)
+            dy = np.sin(phi)
+            along = nx * dx + ny * dy  # horizontal part of the normal along the ray
+            # best tangent so far starts at the lower limit of the visible sky
+            if nz > 1e-12:
+                tangent = max(0.0, -along / nz)
+            else:
+                # vertical or facing down: the tangent plane is an upper limit
+                # (baker.sky applies it); no sky at all where it is below 0
+                tangent = 0.0 if along > 0.0 else np.inf
+            if tangent == np.inf:
+                out[n, k] = np.pi / 2
+                continue
+            best = _march(values, offsets, widths, heights, top, mroot, cell, ox, oy, gz[n],
+                          dx, dy, tangent, hierarchical)
+            out[n, k] = np.arctan(best)
+
+
+@numba.njit(cache=True)
+def _march(values, offsets, widths, heights, top, mroot, cell, ox, oy, z, dx, dy, best,
+           hierarchical):
+    """Largest tangent (H - z) / distance along one ray, starting from ``best``."""
+    # keep off the grid axes: a zero component would give 0 * inf crossing times
+    if abs(dx) < 1e-12:
+        dx = 1e-12 if dx >= 0.0 else -1e-12
+    if abs(dy) < 1e-12:
+        dy = 1e-12 if dy >= 0.0 else -1e-12
+    inv_dx = 1.0 / dx
+    inv_dy = 1.0 / dy
+    sx = 1 if dx > 0.0 else -1
+    sy = 1 if dy > 0.0 else -1
+    bx = 1 if dx > 0.0 else 0  # exit boundary of column i is i + bx
+    by = 1 if dy > 0.0 else 0
+    w0 = widths[0]
+    h0 = heights[0]
+    i = int(np.floor(ox))
+    j = int(np.floor(oy))
+    # the receiver's own cell is skipped: its column may hold geometry beside the point
+    if (i + bx - ox) * inv_dx <= (j + by - oy) * inv_dy:
+        i += sx
+    else:
+        j += sy
+    level = 0
+    while i >= 0 and i < w0 and j >= 0 and j < h0:
+        t_in = max((i + 1 - bx - ox) * inv_dx, (j + 1 - by - oy) * inv_dy)
+        if hierarchical:
+            gap = mroot - z
+            if gap <= 0.0 or (best > 0.0 and best * t_in * cell >= gap * (1.0 + _MARGIN)):
+                break  # nothing further along can rise above the best tangent
+            jumped = False
+            while level > 0:
+                size = 1 << level
+                bi = i >> level
+                bj = j >> level
+                gap = values[offsets[level] + bj * widths[level] + bi] - z
+                if gap <= 0.0 or gap * (1.0 + _MARGIN) <= best * t_in * cell:
+                    # jump to the first cell after the block, exactly as the DDA would
+                    tx_out = ((bi + bx) * size - ox) * inv_dx
+                    ty_out = ((bj + by) * size - oy) * inv_dy
+                    if tx_out <= ty_out:
+                        i = (bi + 1) * size if sx > 0 else bi * size - 1
+                        j = min(max(int(np.floor(oy + tx_out * dy)), bj * size),
+                                bj * size + size - 1)
+                        while (j + by - oy) * inv_dy < tx_out:
+                            j += sy
+                        while (j - sy + by - oy) * inv_dy >= tx_out:
+                            j -= sy
+                    else:
+                        j = (bj + 1) * size if sy > 0 else bj * size - 1
+                        i = min(max(int(np.floor(ox + ty_out * dx)), bi * size),
+                                bi * size + size - 1)
+                        while (i + bx - ox) * inv_dx <= ty_out:
+                            i += sx
+                        while (i - sx + bx - ox) * inv_dx > ty_out:
+                            i -= sx
+                    if level < top:
+                        level += 1
+                    jumped = True
+                    break
+                level -= 1
+            if jumped:
+                continue
+        height = values[j * w0 + i]
+        tx_exit = (i + bx - ox) * inv_dx
+        ty_exit = (j + by - oy) * inv_dy
+        if height > -np.inf:
+            tangent = (height - z) / (0.5 * (t_in + min(tx_exit, ty_exit)) * cell)
+            if tangent > best:
+                best = tangent
+        if tx_exit <= ty_exit:
+            i += sx
+        else:
+            j += sy
+        if hierarchical and level < top:
+            level += 1
+    return best

@@ -1,0 +1,169 @@
+"""Scenes: mesh instances in one world frame.
+
+Internally the world is right-handed, **z up**, in metres.  Each
+:class:`MeshInstance` keeps its mesh-local geometry (for writing it back) and
+the transform from that local frame to the internal world frame.  A mesh used
+by several nodes gives one instance per node, because each placement gets its
+own lightmap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SceneError
+
+#: file suffixes that :func:`load_scene` reads
+SCENE_SUFFIXES = (".glb", ".gltf", ".obj", ".ply")
+
+#: rotation taking a y-up frame to the internal z-up frame (x, y, z) -> (x, -z, y)
+Y_UP_TO_Z_UP = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
+_AXIS_TO_Z_UP = {"y": Y_UP_TO_Z_UP, "z": np.eye(4)}
+
+
+@dataclass
+class MeshInstance:
+    """One mesh placed by one node.
+
+    Attributes
+    ----------
+    name : str
+        Unique instance name (the node name, made unique).
+    mesh_name : str
+        Name of the mesh (geometry) in the source file.
+    vertices : (V, 3) float64
+        Mesh-local vertex positions, as in the file.
+    faces : (F, 3) int64
+        Triangles, indices into ``vertices``.
+    normals : (V, 3) float64 or None
+        Mesh-local vertex normals when the file has them; None means the
+        surface is shaded with flat face normals.
+    uv0 : (V, 2) float64 or None
+        The file's first texture coordinates (glTF convention, v down).
+    to_world : (4, 4) float64
+        Mesh-local to internal world (z up, metres).
+    """
+
+    name: str
+    mesh_name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    to_world: np.ndarray
+    normals: np.ndarray | None = None
+    uv0: np.ndarray | None = None
+
+    def world_vertices(self) -> np.ndarray:
+        """(V, 3) float64 vertex positions in the internal world frame."""
+        m = self.to_world
+        return self.vertices @ m[:3, :3].T + m[:3, 3]
+
+    def world_normals(self) -> np.ndarray | None:
+        """(V, 3) float64 unit vertex normals in the world frame, or None."""
+        if self.normals is None:
+            return None
+        n = self.normals @ np.linalg.inv(self.to_world[:3, :3])  # inverse transpose
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+@dataclass
+class Scene:
+    """Mesh instances plus the frame they were read in.
+
+    Attributes
+    ----------
+    instances : list of MeshInstance
+    name : str
+        Stem used for output file names.
+    output_frame : (4, 4) float64
+        Internal world frame to the output glTF frame (y up, metres).
+    skipped_meshes : list of str
+        Meshes without faces that were left out.
+    """
+
+    instances: list[MeshInstance]
+    name: str = "scene"
+    output_frame: np.ndarray = field(default_factory=lambda: np.linalg.inv(Y_UP_TO_Z_UP))
+    skipped_meshes: list[str] = field(default_factory=list)
+
+    def bounds(self) -> np.ndarray:
+        """(2, 3) world-space min and max corner of all instances."""
+        points = np.concatenate([inst.world_vertices() for inst in self.instances])
+        return np.stack([points.min(axis=0), points.max(axis=0)])
+
+
+def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scene:
+    """Read a glTF/GLB, OBJ or PLY file into a :class:`Scene`.
+
+    Parameters
+    ----------
+    path : path-like
+    up_axis : {'y', 'z'}
+        The file's up axis (glTF is y up).
+    scale : float
+        Metres per file unit.
+
+    Raises
+    ------
+    SceneError
+        Missing, unreadable or empty files, unsupported formats and
+        non-finite vertices, with a one-line message naming the file.
+    """
+    import trimesh  # deferred: trimesh is slow to import and only needed here
+
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"{path}: no such file")
+    if path.suffix.lower() not in SCENE_SUFFIXES:
+        raise SceneError(f"{path}: unsupported scene format '{path.suffix}'; "
+                         f"use one of {', '.join(SCENE_SUFFIXES)}")
+    try:
+        loaded = trimesh.load(str(path), force="scene", process=False)
+    except Exception as exc:  # trimesh raises many types for corrupt files
+        raise SceneError(f"{path}: cannot read scene ({type(exc).__name__}: {exc})") from None
+
+    frame = _AXIS_TO_Z_UP[up_axis] @ np.diag([scale, scale, scale, 1.0])
+    instances, skipped, used = [], [], set()
+    for node in loaded.graph.nodes_geometry:
+        transform, geometry_name = loaded.graph[node]
+        mesh = loaded.geometry[geometry_name]
+        faces = getattr(mesh, "faces", None)
+        if faces is None or len(faces) == 0:
+            skipped.append(str(geometry_name))
+            continue
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        if not np.isfinite(vertices).all():
+            raise SceneError(f"{path}: mesh '{geometry_name}' has non-finite vertex "
+                             "coordinates (NaN or inf); fix or remove them in the source")
+        # trimesh computes smooth normals on demand; only trust normals the file carried
+        # (they are then in the cache before anyone asks), else shade flat.
+        has_normals = "vertex_normals" in mesh._cache.cache
+        uv = getattr(mesh.visual, "uv", None)
+        name = _unique(str(node), used)
+        instances.append(MeshInstance(
+            name=name,
+            mesh_name=str(geometry_name),
+            vertices=vertices,
+            faces=np.asarray(faces, dtype=np.int64),
+            to_world=frame @ np.asarray(transform, dtype=np.float64),
+            normals=np.asarray(mesh.vertex_normals, dtype=np.float64) if has_normals else None,
+            # trimesh flips v on load; store glTF's convention (v down)
+            uv0=None if uv is None or len(uv) != len(vertices)
+            else np.column_stack([uv[:, 0], 1.0 - uv[:, 1]]).astype(np.float64),
+        ))
+    if not instances:
+        raise SceneError(f"{path}: the scene has no triangles to bake")
+    return Scene(instances=instances, name=path.stem,
+                 output_frame=np.linalg.inv(Y_UP_TO_Z_UP), skipped_meshes=skipped)
+
+
+def _unique(name: str, used: set[str]) -> str:
+    candidate, n = name, 1
+    while candidate in used:
+        n += 1
+        candidate = f"{name}.{n}"
+    used.add(candidate)
+    return candidate

@@ -1,0 +1,181 @@
+"""Lightmap UVs: one xatlas atlas for the whole scene.
+
+xatlas runs in a child process, so its known crashes (a segfault on large
+smooth closed meshes) become a :class:`UnwrapError` instead of a dead
+pipeline, and results are cached on disk by a hash of the geometry plus the
+options, because unwrapping large scenes takes tens of seconds.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import hashlib
+import multiprocessing
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UnwrapError
+
+# bump when the cached layout's meaning changes
+_CACHE_VERSION = "1"
+
+
+@dataclass
+class MeshUV:
+    """The unwrap of one mesh instance.
+
+    Attributes
+    ----------
+    source_vertex : (V',) int64
+        For each atlas vertex, the index of the input vertex it copies
+        (xatlas splits vertices along chart seams).
+    faces : (F, 3) int64
+        Triangles over the atlas vertices, in the input's face order.
+    uv : (V', 2) float64
+        Lightmap UVs in 0..1 of the vertex's page; (0, 0) is the top-left
+        corner of the image, the first row of the EXR (glTF convention).
+    page : (V',) int64
+        Atlas page of each vertex.
+    chart : (V',) int64
+        Chart index of each vertex, unique across the whole atlas.
+    """
+
+    source_vertex: np.ndarray
+    faces: np.ndarray
+    uv: np.ndarray
+    page: np.ndarray
+    chart: np.ndarray
+
+
+@dataclass
+class Atlas:
+    """Lightmap atlas of a scene: page size, page count and one :class:`MeshUV` per instance."""
+
+    width: int
+    height: int
+    pages: int
+    utilization: list[float]
+    meshes: list[MeshUV]
+    cached: bool = False
+
+
+def unwrap(meshes: list[tuple[np.ndarray, np.ndarray]], texels_per_unit: float,
+           max_page_size: int, padding: int, cache_dir: str | Path | None = None) -> Atlas:
+    """Pack all meshes into one lightmap atlas.
+
+    Parameters
+    ----------
+    meshes : list of (vertices (V, 3) float, faces (F, 3) int)
+        World-space geometry in metres, one entry per mesh instance.
+    texels_per_unit : float
+        Lightmap texels per metre.
+    max_page_size : int
+        Largest page side in texels; a scene that does not fit one page gets
+        several pages of exactly this size.
+    padding : int
+        Texels between charts (>= 2 keeps bilinear lookups inside a chart).
+    cache_dir : path-like or None
+        Folder for cached unwraps; None disables the cache.
+    """
+    options = (float(texels_per_unit), int(max_page_size), int(padding))
+    key = _cache_key(meshes, options)
+    cache_file = Path(cache_dir) / f"unwrap-{key}.npz" if cache_dir else None
+    if cache_file is not None and cache_file.is_file():
+        try:
+            return _load(cache_file)
+        except Exception:  # a damaged cache entry is recomputed, never trusted
+            cache_file.unlink(missing_ok=True)
+    arrays = [(np.ascontiguousarray(v, np.float32), np.ascontiguousarray(f, np.uint32))
+              for v, f in meshes]
+    ctx = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+        try:
+            raw = pool.submit(_run_xatlas, arrays, *options).result()
+        except concurrent.futures.process.BrokenProcessPool:
+            raise UnwrapError("xatlas crashed while unwrapping the lightmap UVs (a known "
+                              "upstream bug on large smooth meshes); split or simplify "
+                              "the largest mesh") from None
+    atlas = _from_raw(raw)
+    if cache_file is not None:
+        _save(cache_file, raw)
+    return atlas
+
+
+def _run_xatlas(arrays, texels_per_unit, max_page_size, padding):
+    """Child-process body: returns plain arrays (picklable)."""
+    import xatlas
+
+    def generate(resolution):
+        atlas = xatlas.Atlas()
+        for vertices, faces in arrays:
+            atlas.add_mesh(vertices, faces)
+        chart = xatlas.ChartOptions()
+        # Large smooth charts make xatlas very slow (DESIGN.md 6); no chart needs
+        # to be bigger than a quarter page anyway.
+        chart.max_chart_area = float((max_page_size / texels_per_unit) ** 2 / 4)
+        pack = xatlas.PackOptions()
+        pack.texels_per_unit = texels_per_unit
+        pack.padding = padding
+        pack.bilinear = True
+        pack.blockAlign = True
+        pack.resolution = resolution
+        atlas.generate(chart, pack)
+        return atlas
+
+    atlas = generate(0)
+    if max(atlas.width, atlas.height) > max_page_size:
+        atlas = generate(max_page_size)  # exact page size, as many pages as needed
+    out = {"width": atlas.width, "height": atlas.height, "pages": atlas.atlas_count,
+           "utilization": [atlas.get_utilization(i) for i in range(atlas.atlas_count)],
+           "meshes": []}
+    chart_base = 0
+    for i in range(len(arrays)):
+        vmapping, faces, uv = atlas.get_mesh(i)
+        page, chart = atlas.get_mesh_vertex_assignment(i)
+        chart = chart.astype(np.int64) + chart_base
+        chart_base = int(chart.max()) + 1 if len(chart) else chart_base
+        out["meshes"].append((vmapping.astype(np.int64), faces.astype(np.int64),
+                              uv.astype(np.float64), page.astype(np.int64), chart))
+    return out
+
+
+def _from_raw(raw, cached=False) -> Atlas:
+    return Atlas(width=int(raw["width"]), height=int(raw["height"]), pages=int(raw["pages"]),
+                 utilization=[float(u) for u in raw["utilization"]],
+                 meshes=[MeshUV(*m) for m in raw["meshes"]], cached=cached)
+
+
+def _cache_key(meshes, options) -> str:
+    import xatlas
+
+    h = hashlib.sha256(f"{_CACHE_VERSION}|{xatlas.__version__}|{options}".encode())
+    for vertices, faces in meshes:
+        h.update(np.ascontiguousarray(vertices, np.float32).tobytes())
+        h.update(np.ascontiguousarray(faces, np.uint32).tobytes())
+        h.update(b"|")
+    return h.hexdigest()[:32]
+
+
+def _save(path: Path, raw) -> None:
+    from .atomic import atomic_path
+
+    arrays = {"width": raw["width"], "height": raw["height"], "pages": raw["pages"],
+              "utilization": np.asarray(raw["utilization"]), "count": len(raw["meshes"])}
+    for i, mesh in enumerate(raw["meshes"]):
+        for name, value in zip(("vmap", "faces", "uv", "page", "chart"), mesh):
+            arrays[f"{name}{i}"] = value
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+
+
+def _load(path: Path) -> Atlas:
+    with np.load(path) as data:
+        raw = {"width": data["width"], "height": data["height"], "pages": data["pages"],
+               "utilization": data["utilization"],
+               "meshes": [tuple(data[f"{n}{i}"] for n in ("vmap", "faces", "uv", "page", "chart"))
+                          for i in range(int(data["count"]))]}
+    return _from_raw(raw, cached=True)
