@@ -99,9 +99,10 @@ def write_glb(path: str | Path, scene: Scene, atlas: Atlas, page_pngs: list[byte
             length = np.linalg.norm(normals, axis=1, keepdims=True)
             normals = np.where(length > 0, normals / np.maximum(length, 1e-30), [0.0, 0.0, 1.0])
             attributes.NORMAL = blob.accessor(normals.astype(np.float32), "VEC3", _ARRAY_BUFFER)
-        if inst.uv0 is not None:
-            attributes.TEXCOORD_0 = blob.accessor(inst.uv0[uv.source_vertex].astype(np.float32),
-                                                  "VEC2", _ARRAY_BUFFER)
+        # glTF requires TEXCOORD_0 before TEXCOORD_1: without a UV set of its own the
+        # mesh gets the lightmap UVs as both (the same accessor)
+        attributes.TEXCOORD_0 = attributes.TEXCOORD_1 if inst.uv0 is None else blob.accessor(
+            inst.uv0[uv.source_vertex].astype(np.float32), "VEC2", _ARRAY_BUFFER)
         face_page = uv.page[uv.faces[:, 0]]
         primitives = [
             pygltflib.Primitive(

@@ -57,10 +57,16 @@ class HeightBuffer:
         return values, offsets, widths, heights
 
 
+#: the grid is shifted by this fraction of a cell so that walls on round
+#: coordinates (the rule in modelled scenes) do not lie on cell boundaries, where
+#: the conservative rasteriser would mark the cells on both sides
+GRID_PHASE = 0.3819660112501051  # 2 - golden ratio: far from simple fractions
+
+
 def buffer_grid(xy_min: np.ndarray, xy_max: np.ndarray, cell_size: float,
                 margin_cells: int) -> tuple[np.ndarray, tuple[int, int]]:
     """Origin and (rows, columns) of a grid covering a box plus a margin of cells."""
-    origin = np.asarray(xy_min, np.float64) - margin_cells * cell_size
+    origin = np.asarray(xy_min, np.float64) - (margin_cells + GRID_PHASE) * cell_size
     extent = np.asarray(xy_max, np.float64) - origin + margin_cells * cell_size
     columns, rows = np.maximum(1, np.ceil(extent / cell_size).astype(np.int64))
     return origin, (int(rows), int(columns))

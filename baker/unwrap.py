@@ -8,9 +8,11 @@ options, because unwrapping large scenes takes tens of seconds.
 
 from __future__ import annotations
 
-import concurrent.futures
 import hashlib
-import multiprocessing
+import signal
+import subprocess
+import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -89,22 +91,38 @@ def unwrap(meshes: list[tuple[np.ndarray, np.ndarray]], texels_per_unit: float,
             cache_file.unlink(missing_ok=True)
     arrays = [(np.ascontiguousarray(v, np.float32), np.ascontiguousarray(f, np.uint32))
               for v, f in meshes]
-    ctx = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
-        try:
-            raw = pool.submit(_run_xatlas, arrays, *options).result()
-        except concurrent.futures.process.BrokenProcessPool:
-            raise UnwrapError("xatlas crashed while unwrapping the lightmap UVs (a known "
-                              "upstream bug on large smooth meshes); split or simplify "
-                              "the largest mesh") from None
+    raw = _run_in_child(arrays, options)
     atlas = _from_raw(raw)
     if cache_file is not None:
         _save(cache_file, raw)
     return atlas
 
 
+def _run_in_child(arrays, options):
+    """Run :func:`_run_xatlas` in a fresh interpreter; a crash becomes an UnwrapError.
+
+    A subprocess (not multiprocessing) so that the caller's main module is
+    never re-imported and no forked copy of numba's threads is made.
+    """
+    with tempfile.TemporaryDirectory(prefix="baker-unwrap-") as tmp:
+        inputs, outputs = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
+        np.savez(inputs, options=np.asarray(options, np.float64), count=len(arrays),
+                 **{f"v{i}": v for i, (v, _) in enumerate(arrays)},
+                 **{f"f{i}": f for i, (_, f) in enumerate(arrays)})
+        proc = subprocess.run([sys.executable, "-m", "baker.unwrap", str(inputs), str(outputs)],
+                              capture_output=True, text=True)
+        if proc.returncode < 0:
+            raise UnwrapError(f"xatlas crashed ({signal.Signals(-proc.returncode).name}) while "
+                              "unwrapping the lightmap UVs, a known upstream bug on large smooth "
+                              "meshes; split or simplify the largest mesh")
+        if proc.returncode != 0:
+            last = (proc.stderr.strip().splitlines() or ["no message"])[-1]
+            raise UnwrapError(f"xatlas failed while unwrapping the lightmap UVs: {last}")
+        return _load_raw(outputs)
+
+
 def _run_xatlas(arrays, texels_per_unit, max_page_size, padding):
-    """Child-process body: returns plain arrays (picklable)."""
+    """Child-process body: the atlas as plain arrays."""
     import xatlas
 
     def generate(resolution):
@@ -161,21 +179,39 @@ def _cache_key(meshes, options) -> str:
 def _save(path: Path, raw) -> None:
     from .atomic import atomic_path
 
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        _save_raw(tmp, raw)
+
+
+def _save_raw(path: Path, raw) -> None:
     arrays = {"width": raw["width"], "height": raw["height"], "pages": raw["pages"],
               "utilization": np.asarray(raw["utilization"]), "count": len(raw["meshes"])}
     for i, mesh in enumerate(raw["meshes"]):
         for name, value in zip(("vmap", "faces", "uv", "page", "chart"), mesh):
             arrays[f"{name}{i}"] = value
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
 
 
 def _load(path: Path) -> Atlas:
+    return _from_raw(_load_raw(path), cached=True)
+
+
+def _load_raw(path: Path) -> dict:
     with np.load(path) as data:
-        raw = {"width": data["width"], "height": data["height"], "pages": data["pages"],
+        return {"width": data["width"], "height": data["height"], "pages": data["pages"],
                "utilization": data["utilization"],
                "meshes": [tuple(data[f"{n}{i}"] for n in ("vmap", "faces", "uv", "page", "chart"))
                           for i in range(int(data["count"]))]}
-    return _from_raw(raw, cached=True)
+
+
+def _child_main(inputs: str, outputs: str) -> None:
+    with np.load(inputs) as data:
+        tpu, max_page, padding = data["options"]
+        arrays = [(data[f"v{i}"], data[f"f{i}"]) for i in range(int(data["count"]))]
+    _save_raw(Path(outputs), _run_xatlas(arrays, float(tpu), int(max_page), int(padding)))
+
+
+if __name__ == "__main__":
+    _child_main(*sys.argv[1:3])

@@ -1,0 +1,151 @@
+"""The ``baker`` command line.
+
+    baker bake [SCENE] -o OUT [--config FILE] [--set KEY=VALUE ...]
+
+User mistakes print one line, ``baker: error: ...``, and exit 2; Ctrl-C
+exits 130.  Everything the core needs is validated here, at the edge.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+import yaml
+
+from baker.config import BakeConfig, apply_overrides, config_from_dict
+from baker.errors import BakerError, ConfigError
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="baker", description="Sky-light lightmap baker.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    bake = sub.add_parser("bake", help="bake a scene's sky-visibility lightmap")
+    bake.add_argument("scene", nargs="?", help="glTF/GLB, OBJ or PLY file (default: built-in demo)")
+    bake.add_argument("-o", "--out", required=True, help="output folder")
+    bake.add_argument("--config", help="YAML configuration file")
+    bake.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                      help="override a setting, e.g. --set directions=64 (repeatable)")
+    bake.add_argument("--no-cache", action="store_true", help="do not reuse cached unwraps")
+    bake.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    return parser
+
+
+def load_config(path: str | None, overrides: list[str]) -> BakeConfig:
+    """Read the YAML file and the ``--set`` overrides into one validated config."""
+    data = {}
+    if path is not None:
+        try:
+            text = Path(path).read_text()
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read config ({exc.strerror})") from None
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+            problem = getattr(exc, "problem", None) or "invalid YAML"
+            raise ConfigError(f"{path}: YAML syntax error{where}: {problem}") from None
+    parsed = {}
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. --set directions=64")
+        try:
+            parsed[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise ConfigError(f"--set {item!r}: the value is not valid YAML") from None
+    source = path or "config"
+    if parsed:
+        if data is not None and not isinstance(data, dict):
+            config_from_dict(data, source)  # raises the top-level error
+        data = apply_overrides(data or {}, parsed)
+        source = f"{path} with --set" if path else "--set"
+    return config_from_dict(data, source)
+
+
+class _Progress:
+    """Stage lines on stderr, with a live bar for long stages on a terminal."""
+
+    def __init__(self, stream, stages: int):
+        self.stream = stream
+        self.live = stream.isatty()
+        self.index = 0
+        self.stages = stages
+
+    def __call__(self, event) -> None:
+        if event.kind == "start":
+            self.index += 1
+            self._line(f"[{self.index}/{self.stages}] {event.stage} ...", final=False)
+        elif event.kind == "progress" and self.live and event.total:
+            filled = int(30 * event.done / event.total)
+            self._line(f"[{self.index}/{self.stages}] {event.stage} "
+                       f"[{'#' * filled}{'.' * (30 - filled)}] {event.done}/{event.total}",
+                       final=False)
+        elif event.kind == "end":
+            self._line(f"[{self.index}/{self.stages}] {event.stage:<14} {event.seconds:8.2f} s",
+                       final=True)
+
+    def _line(self, text: str, final: bool) -> None:
+        if self.live:
+            self.stream.write("\r\033[K" + text + ("\n" if final else ""))
+        elif final:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+def _bake(args) -> int:
+    from baker.bake import bake
+    from baker.scene import load_scene
+    from baker.shapes import demo_scene
+
+    config = load_config(args.config, args.overrides)
+    if args.scene is None:
+        scene = demo_scene()
+    else:
+        scene = load_scene(args.scene, config.scene.up_axis, config.scene.scale)
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BakerError(f"{out}: cannot create the output folder ({exc.strerror})") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise BakerError(f"{out}: the output folder is not writable; choose another with -o")
+    cache = None if args.no_cache else Path(
+        os.environ.get("BAKER_CACHE_DIR") or Path.home() / ".cache" / "baker")
+    progress = None if args.quiet else _Progress(sys.stderr, stages=7)
+    result = bake(scene, config, out_dir=out, cache_dir=cache, progress=progress)
+    if not args.quiet:
+        report = result.report
+        vis = report["visibility"]
+        print(f"baked {report['texels']['baked']} texels on {report['atlas']['pages']} page(s) "
+              f"({report['texels']['covered']} covered); visibility mean {vis['mean']:.3f}, "
+              f"min {vis['min']:.3f}, max {vis['max']:.3f}")
+        for name in [*report["files"]["exr"], report["files"]["glb"], report["files"]["report"]]:
+            print(f"wrote {out / name}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "bake":
+            return _bake(args)
+    except BakerError as exc:
+        print(f"baker: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("baker: interrupted; outputs already in place were left untouched",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())
