@@ -24,15 +24,16 @@ from .config import BakeConfig
 from .dilate import dilate_charts
 from .errors import BakerError
 from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
-from .horizon import direction_offsets, horizon_elevation, receiver_points
+from .horizon import direction_offsets, horizon_elevation, receiver_points, spatial_order
 from .raster import Texels, rasterize_atlas
 from .rays import RayScene
 from .scene import Scene
 from .sky import sky_visibility
 from .unwrap import Atlas, unwrap
 
-#: texels per horizon-search chunk: bounds the (chunk, K) elevation array
-SEARCH_CHUNK = 1 << 16
+#: texel-direction queries per horizon-search chunk: bounds the (chunk, K)
+#: elevation array to 16 MiB whatever the direction count
+SEARCH_CHUNK_QUERIES = 1 << 22
 #: empty cells kept around the scene in the height buffer (more than any receiver offset)
 BUFFER_MARGIN_CELLS = 4
 
@@ -164,14 +165,16 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
         receivers = receiver_points(texels.position, texels.normal, buffer.cell_size)
         visibility = np.empty(len(texels))
         n = len(texels)
+        order = spatial_order(buffer, receivers)  # chunks of nearby texels
+        chunk = max(1024, SEARCH_CHUNK_QUERIES // k)
         search_start = time.perf_counter()
-        for start in range(0, n, SEARCH_CHUNK):
-            part = slice(start, min(n, start + SEARCH_CHUNK))
+        for start in range(0, n, chunk):
+            part = order[start:start + chunk]
             elevation = horizon_elevation(buffer, receivers[part], texels.normal[part],
                                           phi0[part], k, horizon_opt.search)
             visibility[part] = sky_visibility(elevation, texels.normal[part], phi0[part],
                                               sky_opt.weighting)
-            advance(part.stop, n)
+            advance(min(n, start + chunk), n)
         search_seconds = time.perf_counter() - search_start
 
     with stage("dilate"):

@@ -7,8 +7,9 @@ import numpy as np
 
 
 @numba.njit(cache=True, inline="always")
-def _axis_separates(nx, ny, t0, t1, t2, x0, y0, x1, y1):
-    """True when the projections of a triangle and a box on axis (nx, ny) are disjoint."""
+def _axis_separates(nx, ny, t0, t1, t2, x0, y0, x1, y1, strict):
+    """True when the projections of a triangle and a box on axis (nx, ny) are disjoint
+    (or, with ``strict``, only touch)."""
     tmin = min(t0, t1, t2)
     tmax = max(t0, t1, t2)
     c0 = nx * x0 + ny * y0
@@ -17,20 +18,29 @@ def _axis_separates(nx, ny, t0, t1, t2, x0, y0, x1, y1):
     c3 = nx * x0 + ny * y1
     bmin = min(min(c0, c1), min(c2, c3))
     bmax = max(max(c0, c1), max(c2, c3))
+    if strict:
+        return tmax <= bmin or tmin >= bmax
     return tmax < bmin or tmin > bmax
 
 
 @numba.njit(cache=True)
-def triangle_overlaps_box(ax, ay, bx, by, cx, cy, x0, y0, x1, y1):
+def triangle_overlaps_box(ax, ay, bx, by, cx, cy, x0, y0, x1, y1, strict):
     """Separating-axis test of a 2-D triangle against the box [x0, x1] x [y0, y1].
 
-    Touching counts as overlap, so rasterising with it is conservative.
-    Degenerate triangles (segments, points) are handled: a zero edge gives a
-    zero axis, which never separates.
+    With ``strict`` the two must share area (touching is not overlap: the UV
+    rasteriser's rule, so a chart claims only texels it covers).  Otherwise
+    touching counts, which keeps degenerate triangles (a vertical wall seen
+    from above is a segment) and makes the height buffer conservative; a zero
+    edge gives a zero axis, which never separates.
     """
-    if max(ax, bx, cx) < x0 or min(ax, bx, cx) > x1:
+    if strict:
+        if max(ax, bx, cx) <= x0 or min(ax, bx, cx) >= x1:
+            return False
+        if max(ay, by, cy) <= y0 or min(ay, by, cy) >= y1:
+            return False
+    elif max(ax, bx, cx) < x0 or min(ax, bx, cx) > x1:
         return False
-    if max(ay, by, cy) < y0 or min(ay, by, cy) > y1:
+    elif max(ay, by, cy) < y0 or min(ay, by, cy) > y1:
         return False
     # the three edge normals
     for k in range(3):
@@ -43,7 +53,7 @@ def triangle_overlaps_box(ax, ay, bx, by, cx, cy, x0, y0, x1, y1):
         nx = py - qy
         ny = qx - px
         if _axis_separates(nx, ny, nx * ax + ny * ay, nx * bx + ny * by, nx * cx + ny * cy,
-                           x0, y0, x1, y1):
+                           x0, y0, x1, y1, strict):
             return False
     return True
 

@@ -135,7 +135,7 @@ def _rasterize_heights(tri, ox, oy, cell, heights):
                 x0 = i * cell
                 x1 = x0 + cell
                 if not triangle_overlaps_box(ax / cell, ay / cell, bx / cell, by / cell,
-                                             cx / cell, cy / cell, i, j, i + 1.0, j + 1.0):
+                                             cx / cell, cy / cell, i, j, i + 1.0, j + 1.0, False):
                     continue
                 h = z_top
                 if planar:

@@ -1,6 +1,6 @@
 """Texels to world: conservative UV-space rasterisation of the lightmap atlas.
 
-Every texel whose square a triangle touches gets a sample: the texel centre
+Every texel whose square shares area with a triangle gets a sample: the texel centre
 when the centre is inside the triangle, else the triangle point nearest to the
 centre.  Where several triangles claim a texel, the nearest sample wins
 (centre-inside samples have distance 0; ties go to the first triangle).
@@ -109,7 +109,7 @@ def _rasterize(uv_px, face_page, face_of, dist, weights):
         y_hi = min(height - 1, int(np.floor(max(ay, by, cy))))
         for y in range(y_lo, y_hi + 1):
             for x in range(x_lo, x_hi + 1):
-                if not triangle_overlaps_box(ax, ay, bx, by, cx, cy, x, y, x + 1.0, y + 1.0):
+                if not triangle_overlaps_box(ax, ay, bx, by, cx, cy, x, y, x + 1.0, y + 1.0, True):
                     continue
                 qx = x + 0.5
                 qy = y + 0.5

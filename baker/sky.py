@@ -19,17 +19,10 @@ solid_angle (the paper's sky view factor, fraction of the upper hemisphere)::
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 WEIGHTINGS = ("cosine", "solid_angle")
-
-
-def _g0(e):
-    return 0.5 * np.cos(e) ** 2
-
-
-def _g1(e):
-    return np.pi / 4 - e / 2 - np.sin(2 * e) / 4
 
 
 def sky_visibility(elevation: np.ndarray, normals: np.ndarray, phi0: np.ndarray,
@@ -49,22 +42,49 @@ def sky_visibility(elevation: np.ndarray, normals: np.ndarray, phi0: np.ndarray,
     Returns
     -------
     (N,) float64 in [0, 1]
+        The sector rule can stray past [0, 1] by rounding (or a hair past the
+        tangent plane within a sector): the result is clipped.
     """
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
-    k = elevation.shape[1]
+    out = np.empty(len(elevation), np.float64)
+    _integrate(np.ascontiguousarray(elevation), np.ascontiguousarray(normals, np.float64),
+               np.ascontiguousarray(phi0, np.float64), weighting == "cosine", out)
+    return out
+
+
+@numba.njit(cache=True, inline="always")
+def _g0(e):
+    c = np.cos(e)
+    return 0.5 * c * c
+
+
+@numba.njit(cache=True, inline="always")
+def _g1(e):
+    return np.pi / 4 - e / 2 - np.sin(2 * e) / 4
+
+
+@numba.njit(parallel=True, cache=True)
+def _integrate(elevation, normals, phi0, cosine, out):
+    n, k = elevation.shape
     dphi = 2 * np.pi / k
-    e_lo = elevation.astype(np.float64)
-    nz = normals[:, 2:3]
-    nh = np.hypot(normals[:, 0:1], normals[:, 1:2])
-    c = np.cos(phi0[:, None] + dphi * np.arange(k) - np.arctan2(normals[:, 1:2],
-                                                                  normals[:, 0:1]))
-    e_hi = np.where(nz < 0, np.arctan2(nh * c, -nz), np.pi / 2)
-    e_hi = np.maximum(e_hi, e_lo)  # an empty band contributes nothing
-    if weighting == "cosine":
-        value = (nz * dphi * (_g0(e_lo) - _g0(e_hi))
-                 + nh * (2 * np.sin(dphi / 2)) * c * (_g1(e_lo) - _g1(e_hi))).sum(axis=1) / np.pi
-    else:
-        value = (np.sin(e_hi) - np.sin(e_lo)).sum(axis=1) / k
-    # the sector rule can stray by rounding (or a hair past the tangent plane)
-    return np.clip(value, 0.0, 1.0)
+    chord = 2 * np.sin(dphi / 2)
+    for i in numba.prange(n):
+        nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
+        nh = np.hypot(nx, ny)
+        phin = np.arctan2(ny, nx)
+        total = 0.0
+        for j in range(k):
+            e_lo = np.float64(elevation[i, j])
+            c = np.cos(phi0[i] + j * dphi - phin)
+            # facing down, the tangent plane is the upper limit of the visible band
+            e_hi = np.arctan2(nh * c, -nz) if nz < 0 else np.pi / 2
+            if e_hi <= e_lo:
+                continue
+            if cosine:
+                total += nz * dphi * (_g0(e_lo) - _g0(e_hi)) \
+                    + nh * chord * c * (_g1(e_lo) - _g1(e_hi))
+            else:
+                total += np.sin(e_hi) - np.sin(e_lo)
+        value = total / np.pi if cosine else total / k
+        out[i] = min(1.0, max(0.0, value))
