@@ -142,7 +142,7 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
         # (they are then in the cache before anyone asks), else shade flat.
         has_normals = "vertex_normals" in mesh._cache.cache
         uv = getattr(mesh.visual, "uv", None)
-        name = _unique(str(node), used)
+        name = _unique(_node_name(loaded.graph, node, geometry_name), used)
         instances.append(MeshInstance(
             name=name,
             mesh_name=str(geometry_name),
@@ -158,6 +158,20 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
         raise SceneError(f"{path}: the scene has no triangles to bake")
     return Scene(instances=instances, name=path.stem,
                  output_frame=np.linalg.inv(Y_UP_TO_Z_UP), skipped_meshes=skipped)
+
+
+def _node_name(graph, node: str, geometry: str) -> str:
+    """A stable name for a geometry node.
+
+    trimesh gives the second and later primitives of a glTF mesh frames named
+    ``<node>_<6 random hex digits>``; name those ``<node>/<geometry>`` instead,
+    so that a bake's output names do not change from run to run.
+    """
+    parent = graph.transforms.parents.get(node)
+    suffix = node[len(parent) + 1:] if parent and node.startswith(f"{parent}_") else ""
+    if len(suffix) == 6 and all(c in "0123456789abcdef" for c in suffix):
+        return f"{parent}/{geometry}"
+    return str(node)
 
 
 def _unique(name: str, used: set[str]) -> str:

@@ -1,0 +1,19 @@
+# Every setting of a bake, at its default. Copy and edit, then:
+#   baker bake scene.glb -o out/ --config my.yaml [--set key=value ...]
+scene:
+  up_axis: y            # the file's up axis: y (glTF) or z
+  scale: 1.0            # metres per file unit
+atlas:
+  texels_per_unit: 2.0  # lightmap texels per metre
+  max_page_size: 2048   # largest atlas page side; bigger scenes get more pages
+  padding: 2            # texels between charts (>= 2)
+horizon:
+  directions: 16        # azimuths searched per texel (1..1024)
+  search: hierarchical  # hierarchical | brute (identical results; brute is the reference)
+  cell_size: null       # height-buffer cell in metres; null = one lightmap texel
+  max_buffer_mb: 512    # memory bound of the height buffer; cells grow to fit it
+sky:
+  weighting: cosine     # cosine (irradiance, open ground = 1) | solid_angle (sky view factor)
+  sky_color: [1.0, 1.0, 1.0]  # linear RGB of the uniform sky
+output:
+  exr_dtype: half       # half | float

@@ -1,0 +1,88 @@
+"""The real ``baker`` command on the demo and on real scenes, and its refusals."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import DATA
+
+BAKER = Path(sys.executable).with_name("baker")
+
+
+def run(*args, cwd=None, cache=None):
+    env = dict(os.environ, BAKER_CACHE_DIR=str(cache or Path(cwd or ".") / "cache"))
+    return subprocess.run([str(BAKER), *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, env=env)
+
+
+def test_demo_bake(tmp_path):
+    proc = run("bake", "-o", tmp_path / "out", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    names = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert names == ["demo.bake.json", "demo.glb", "demo.lightmap.0.exr"]
+    for stage in ("unwrap", "rasterise", "height buffer", "covered", "search", "dilate", "export"):
+        assert stage in proc.stderr
+    assert "wrote" in proc.stdout
+
+
+def test_delft_bake_with_config_and_overrides(tmp_path):
+    config = tmp_path / "job.yaml"
+    config.write_text("horizon:\n  directions: 8\nsky:\n  weighting: solid_angle\n")
+    out = tmp_path / "out"
+    proc = run("bake", DATA / "delft.glb", "-o", out, "--config", config,
+               "--set", "exr_dtype=float", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads((out / "delft.bake.json").read_text())
+    assert report["settings"]["horizon"]["directions"] == 8
+    assert report["settings"]["sky"]["weighting"] == "solid_angle"
+    assert report["settings"]["output"]["exr_dtype"] == "float"
+    assert report["texels"]["baked"] > 500000 and len(report["meshes"]) == 7
+    assert (out / "delft.glb").stat().st_size > 100000
+    # a second bake of the same scene reuses the cached unwrap
+    proc = run("bake", DATA / "delft.glb", "-o", out, "--set", "directions=4", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((out / "delft.bake.json").read_text())["atlas"]["from_cache"] is True
+
+
+def _bad(tmp_path, content=None, name="job.yaml"):
+    path = tmp_path / name
+    if content is not None:
+        path.write_text(content)
+    return path
+
+
+@pytest.mark.parametrize("make_args,message", [
+    (lambda t: ["bake", t / "missing.glb"], "missing.glb: no such file"),
+    (lambda t: ["bake", _bad(t, "x", "scene.fbx")], "unsupported scene format '.fbx'"),
+    (lambda t: ["bake", _bad(t, "", "empty.glb")], "empty.glb: cannot read scene"),
+    (lambda t: ["bake", "--config", _bad(t, "horizon:\n  directons: 8\n")],
+     "unknown key 'horizon.directons' (did you mean 'directions'?)"),
+    (lambda t: ["bake", "--config", _bad(t, "horizon: [1,\n  directions: 8\n")],
+     "YAML syntax error at line"),
+    (lambda t: ["bake", "--config", t / "nope.yaml"], "nope.yaml: cannot read config"),
+    (lambda t: ["bake", "--set", "directions=0"], "horizon.directions = 0 is invalid"),
+    (lambda t: ["bake", "--set", "weighting"], "expected KEY=VALUE"),
+    (lambda t: ["bake", "--set", "search=fastest"], "one of hierarchical, brute"),
+])
+def test_bad_input_is_one_line_nonzero_and_writes_nothing(tmp_path, make_args, message):
+    out = tmp_path / "out"
+    proc = run(*make_args(tmp_path), "-o", out, cwd=tmp_path)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("baker: error: "), proc.stderr
+    assert message in lines[0]
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def test_output_folder_that_is_a_file(tmp_path):
+    blocker = tmp_path / "out"
+    blocker.write_text("not a folder")
+    proc = run("bake", "-o", blocker, cwd=tmp_path)
+    assert proc.returncode == 2 and "cannot create the output folder" in proc.stderr
+    assert blocker.read_text() == "not a folder"

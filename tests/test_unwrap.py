@@ -1,0 +1,58 @@
+"""Lightmap unwrap: xatlas in a child process, pages, cache."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from baker import shapes, unwrap as unwrap_module
+from baker.errors import UnwrapError
+from baker.unwrap import unwrap
+
+
+def _boxes(n):
+    return [(b.vertices, b.faces) for b in
+            (shapes.box(f"b{i}", (3 * i, 0, 0), (3 * i + 2, 2, 2)) for i in range(n))]
+
+
+def test_uvs_are_on_their_page_and_charts_unique():
+    atlas = unwrap(_boxes(3), texels_per_unit=8, max_page_size=2048, padding=2)
+    assert atlas.pages == 1 and atlas.width <= 2048
+    charts = [set(m.chart.tolist()) for m in atlas.meshes]
+    assert not (charts[0] & charts[1]) and not (charts[1] & charts[2])
+    for m, (v, f) in zip(atlas.meshes, _boxes(3)):
+        assert m.faces.shape == f.shape and (m.uv >= 0).all() and (m.uv <= 1).all()
+        np.testing.assert_array_equal(m.source_vertex.max() < len(v), True)
+
+
+def test_overflow_gives_several_pages_of_the_maximum_size():
+    atlas = unwrap(_boxes(6), texels_per_unit=20, max_page_size=128, padding=2)
+    assert atlas.pages > 1 and (atlas.width, atlas.height) == (128, 128)
+    assert {int(p) for m in atlas.meshes for p in m.page} == set(range(atlas.pages))
+
+
+def test_cache_returns_the_same_atlas(tmp_path):
+    first = unwrap(_boxes(2), 8, 2048, 2, cache_dir=tmp_path)
+    second = unwrap(_boxes(2), 8, 2048, 2, cache_dir=tmp_path)
+    assert not first.cached and second.cached and len(list(tmp_path.iterdir())) == 1
+    for a, b in zip(first.meshes, second.meshes):
+        np.testing.assert_array_equal(a.uv, b.uv)
+        np.testing.assert_array_equal(a.faces, b.faces)
+    # other options are another entry
+    assert not unwrap(_boxes(2), 9, 2048, 2, cache_dir=tmp_path).cached
+
+
+def test_damaged_cache_entry_is_recomputed(tmp_path):
+    unwrap(_boxes(1), 8, 2048, 2, cache_dir=tmp_path)
+    entry = next(tmp_path.iterdir())
+    entry.write_bytes(b"not an npz")
+    assert not unwrap(_boxes(1), 8, 2048, 2, cache_dir=tmp_path).cached
+
+
+def test_crash_in_the_child_is_a_clear_error(tmp_path, monkeypatch):
+    crasher = tmp_path / "crash.sh"
+    crasher.write_text("#!/bin/sh\nkill -SEGV $$\n")
+    crasher.chmod(0o755)
+    monkeypatch.setattr(unwrap_module.sys, "executable", str(crasher))
+    with pytest.raises(UnwrapError, match="xatlas crashed \\(SIGSEGV\\)"):
+        unwrap(_boxes(1), 8, 2048, 2)
