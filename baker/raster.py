@@ -2,7 +2,7 @@
 
 Every texel whose square shares area with a triangle gets a sample: the texel centre
 when the centre is inside the triangle, else the triangle point nearest to the
-centre.  Where several triangles claim a texel, the nearest sample wins
+centre; samples on an edge are moved a hair inside (``EDGE_INSET``).  Where several triangles claim a texel, the nearest sample wins
 (centre-inside samples have distance 0; ties go to the first triangle).
 """
 
@@ -14,6 +14,10 @@ import numba
 import numpy as np
 
 from .geometry2d import closest_barycentric, triangle_overlaps_box
+
+
+#: fraction of the way to the centroid that samples on an edge are moved
+EDGE_INSET = 1e-3
 
 
 @dataclass
@@ -119,6 +123,13 @@ def _rasterize(uv_px, face_page, face_of, dist, weights):
                 d = np.sqrt(dx * dx + dy * dy)
                 if wa >= 0.0 and wb >= 0.0 and wc >= 0.0 and d < 1e-9:
                     d = 0.0
+                if min(wa, wb, wc) < EDGE_INSET / 3.0:
+                    # a sample on an edge (clamped, or a texel centre on a chart border,
+                    # where xatlas puts them) is shared with the neighbour face: a
+                    # wall's foot, a slab's rim. Pull it just inside this triangle.
+                    wa = wa * (1.0 - EDGE_INSET) + EDGE_INSET / 3.0
+                    wb = wb * (1.0 - EDGE_INSET) + EDGE_INSET / 3.0
+                    wc = wc * (1.0 - EDGE_INSET) + EDGE_INSET / 3.0
                 if d < dist[p, y, x]:
                     dist[p, y, x] = d
                     face_of[p, y, x] = f

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baker.raster import rasterize_atlas
+from baker.raster import EDGE_INSET, rasterize_atlas
 
 
 def _square(size_texels, page_size, offset=2.0):
@@ -20,9 +20,13 @@ def test_exact_square_covers_its_texels_with_centre_samples():
     uv, world, normals = _square(8, 16)
     tex = rasterize_atlas(uv, np.zeros(2, int), world, normals, 1, 16, 16)
     assert len(tex) == 64 and tex.centre_inside.all()
-    # each texel's world position is its centre
-    np.testing.assert_allclose(tex.position[:, 0], tex.x + 0.5)
-    np.testing.assert_allclose(tex.position[:, 1], tex.y + 0.5)
+    # each texel's world position is its centre, but for centres on the shared
+    # diagonal edge, which move inside their triangle by EDGE_INSET of its size
+    on_edge = tex.x == tex.y
+    np.testing.assert_allclose(tex.position[~on_edge, 0], tex.x[~on_edge] + 0.5)
+    np.testing.assert_allclose(tex.position[~on_edge, 1], tex.y[~on_edge] + 0.5)
+    shift = np.abs(tex.position[on_edge, :2] - (np.column_stack([tex.x, tex.y])[on_edge] + 0.5))
+    assert (shift > 0).all() and (shift < 8 * EDGE_INSET).all()
     np.testing.assert_allclose(tex.normal, np.tile([0, 0, 1.0], (64, 1)))
     assert tex.degenerate_faces == 0
 
