@@ -23,6 +23,16 @@ def _axis_separates(nx, ny, t0, t1, t2, x0, y0, x1, y1, strict):
     return tmax < bmin or tmin > bmax
 
 
+@numba.njit(cache=True, inline="always")
+def _edge(k, ax, ay, bx, by, cx, cy):
+    """Start and end of edge k of triangle abc: ab, bc, ca."""
+    if k == 0:
+        return ax, ay, bx, by
+    if k == 1:
+        return bx, by, cx, cy
+    return cx, cy, ax, ay
+
+
 @numba.njit(cache=True)
 def triangle_overlaps_box(ax, ay, bx, by, cx, cy, x0, y0, x1, y1, strict):
     """Separating-axis test of a 2-D triangle against the box [x0, x1] x [y0, y1].
@@ -44,12 +54,7 @@ def triangle_overlaps_box(ax, ay, bx, by, cx, cy, x0, y0, x1, y1, strict):
         return False
     # the three edge normals
     for k in range(3):
-        if k == 0:
-            px, py, qx, qy = ax, ay, bx, by
-        elif k == 1:
-            px, py, qx, qy = bx, by, cx, cy
-        else:
-            px, py, qx, qy = cx, cy, ax, ay
+        px, py, qx, qy = _edge(k, ax, ay, bx, by, cx, cy)
         nx = py - qy
         ny = qx - px
         if _axis_separates(nx, ny, nx * ax + ny * ay, nx * bx + ny * by, nx * cx + ny * cy,
@@ -74,12 +79,7 @@ def closest_barycentric(px, py, ax, ay, bx, by, cx, cy):
     best = np.inf
     ra = rb = rc = 0.0
     for k in range(3):
-        if k == 0:
-            sx, sy, ex, ey = ax, ay, bx, by
-        elif k == 1:
-            sx, sy, ex, ey = bx, by, cx, cy
-        else:
-            sx, sy, ex, ey = cx, cy, ax, ay
+        sx, sy, ex, ey = _edge(k, ax, ay, bx, by, cx, cy)
         dx = ex - sx
         dy = ey - sy
         length2 = dx * dx + dy * dy
