@@ -140,9 +140,10 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
     with stage("rasterise"):
         corners, corner_normals, face_page, face_chart, face_instance = _atlas_faces(
             scene, world, atlas, centre)
-        texels = rasterize_atlas(
-            np.concatenate([uv.uv[uv.faces] for uv in atlas.meshes]), face_page, corners,
-            corner_normals, atlas.pages, atlas.width, atlas.height)
+        face_uv = np.concatenate([uv.uv[uv.faces] for uv in atlas.meshes])
+        texels = rasterize_atlas(face_uv, face_page, corners, corner_normals, atlas.pages,
+                                 atlas.width, atlas.height)
+        density = _texel_density(face_uv * [atlas.width, atlas.height], corners)
         if len(texels) == 0:
             raise BakerError(f"{scene.name}: no lightmap texel is covered by geometry; "
                              "raise atlas.texels_per_unit")
@@ -195,6 +196,7 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
                         buffer=buffer, visibility=visibility, covered=covered, pages=pages,
                         page_visibility=page_visibility)
     result.report = _report(result, face_instance, buffer_info, search_seconds, stage.seconds)
+    result.report["atlas"]["texels_per_unit_achieved"] = density
     if out_dir is not None:
         with stage("export"):
             result.report["files"] = write_outputs(result, out_dir)
@@ -220,6 +222,15 @@ def _atlas_faces(scene: Scene, world: list[np.ndarray], atlas: Atlas, centre: np
         owner.append(np.full(len(uv.faces), index))
     return (np.concatenate(corners), np.concatenate(normals), np.concatenate(pages),
             np.concatenate(charts), np.concatenate(owner))
+
+
+def _texel_density(face_uv_px: np.ndarray, corners: np.ndarray) -> float:
+    """Texels per metre the atlas achieved: xatlas shrinks charts that overflow a page."""
+    u1, u2 = face_uv_px[:, 1] - face_uv_px[:, 0], face_uv_px[:, 2] - face_uv_px[:, 0]
+    texel_area = np.abs(u1[:, 0] * u2[:, 1] - u1[:, 1] * u2[:, 0]).sum()
+    world_area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0],
+                                         corners[:, 2] - corners[:, 0]), axis=1).sum()
+    return float(np.sqrt(texel_area / world_area)) if world_area > 0 else 0.0
 
 
 def _height_buffer(corners: np.ndarray, lo: np.ndarray, hi: np.ndarray, config: BakeConfig):

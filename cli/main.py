@@ -120,8 +120,14 @@ def _bake(args) -> int:
         os.environ.get("BAKER_CACHE_DIR") or Path.home() / ".cache" / "baker")
     progress = None if args.quiet else _Progress(sys.stderr, stages=7)
     result = bake(scene, config, out_dir=out, cache_dir=cache, progress=progress)
+    report = result.report
+    achieved = report["atlas"]["texels_per_unit_achieved"]
+    if achieved < 0.95 * config.atlas.texels_per_unit:
+        print(f"baker: warning: charts were shrunk to fit {config.atlas.max_page_size}-texel "
+              f"pages: {achieved:.3g} texels per metre instead of "
+              f"{config.atlas.texels_per_unit:g}; raise atlas.max_page_size or split the "
+              "largest mesh", file=sys.stderr)
     if not args.quiet:
-        report = result.report
         vis = report["visibility"]
         print(f"baked {report['texels']['baked']} texels on {report['atlas']['pages']} page(s) "
               f"({report['texels']['covered']} covered); visibility mean {vis['mean']:.3f}, "

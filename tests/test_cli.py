@@ -86,3 +86,18 @@ def test_output_folder_that_is_a_file(tmp_path):
     proc = run("bake", "-o", blocker, cwd=tmp_path)
     assert proc.returncode == 2 and "cannot create the output folder" in proc.stderr
     assert blocker.read_text() == "not a folder"
+
+
+def test_warns_when_charts_are_shrunk_to_fit_the_page(tmp_path):
+    """A 2 km ground plane cannot keep 2 texels per metre on one 256-texel page."""
+    import trimesh
+
+    path = tmp_path / "field.ply"
+    trimesh.Trimesh([[0, 0, 0], [2000, 0, 0], [2000, 2000, 0], [0, 2000, 0]],
+                    [[0, 1, 2], [0, 2, 3]]).export(path)
+    proc = run("bake", path, "-o", tmp_path / "out", "--set", "up_axis=z",
+               "--set", "max_page_size=256", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "baker: warning: charts were shrunk to fit 256-texel pages" in proc.stderr
+    report = json.loads((tmp_path / "out" / "field.bake.json").read_text())
+    assert report["atlas"]["texels_per_unit_achieved"] < 0.15

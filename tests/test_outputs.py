@@ -62,6 +62,7 @@ def test_report_lists_stages_and_counts(demo_bake):
     assert report["files"]["exr"] == ["demo.lightmap.0.exr"]
     assert set(report["meshes"]) == {"ground", "L_building"}
     assert 0 < report["visibility"]["mean"] < 1
+    assert report["atlas"]["texels_per_unit_achieved"] == pytest.approx(2.0, rel=0.1)
 
 
 def test_glb_carries_lightmap_uvs_and_occlusion_texture(demo_bake):
