@@ -26,7 +26,8 @@ from .errors import BakerError
 from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
 from .horizon import direction_offsets, horizon_elevation, receiver_points, spatial_order
 from .raster import Texels, rasterize_atlas
-from .rays import RayScene
+from .rays import RayScene, surface_epsilon
+from .raysky import ray_sky_visibility
 from .scene import Scene
 from .sky import sky_visibility
 from .unwrap import Atlas, unwrap
@@ -67,6 +68,8 @@ class BakeResult:
     covered : (N,) bool
         Texels with geometry straight above them (eaves, arches, undersides):
         the height buffer cannot model their sky, so they are approximate.
+    inside : (N,) bool
+        Texels the ray bake found inside geometry; their value is dilated in.
     pages : (P, H, W, 4) float32
         Dilated atlas pages: RGB = visibility * sky colour, A = coverage.
     page_visibility : (P, H, W) float32
@@ -80,9 +83,10 @@ class BakeResult:
     atlas: Atlas
     texels: Texels
     centre: np.ndarray
-    buffer: HeightBuffer
+    buffer: HeightBuffer | None
     visibility: np.ndarray
     covered: np.ndarray
+    inside: np.ndarray
     pages: np.ndarray
     page_visibility: np.ndarray
     report: dict = field(default_factory=dict)
@@ -148,35 +152,46 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
             raise BakerError(f"{scene.name}: no lightmap texel is covered by geometry; "
                              "raise atlas.texels_per_unit")
 
-    with stage("height buffer"):
-        buffer, buffer_info = _height_buffer(corners, lo - centre, hi - centre, config)
+    method = config.shading.method
+    extent = float(np.linalg.norm(hi - lo))
+    epsilon = surface_epsilon(extent, 1.0 / atlas_opt.texels_per_unit)
+    texel_ids = (texels.page.astype(np.int64) * atlas.height + texels.y) * atlas.width + texels.x
 
     with stage("covered"):
-        extent = float(np.linalg.norm(hi - lo))
-        ray_eps = 1e-3 * buffer.cell_size + 4e-6 * extent
-        covered = RayScene(corners).occluded(
-            texels.position + texels.normal * ray_eps,
-            np.broadcast_to(np.array([0.0, 0.0, 1.0]), texels.position.shape))
+        ray_scene = RayScene(corners)
+        covered = ray_scene.occluded(texels.position + texels.normal * epsilon,
+                                     np.broadcast_to([0.0, 0.0, 1.0], texels.position.shape))
 
-    with stage("search") as advance:
-        k = horizon_opt.directions
-        texel_ids = (texels.page.astype(np.int64) * atlas.height + texels.y) * atlas.width \
-            + texels.x
-        phi0 = direction_offsets(texel_ids, k)
-        receivers = receiver_points(texels.position, texels.normal, buffer.cell_size)
-        visibility = np.empty(len(texels))
-        n = len(texels)
-        order = spatial_order(buffer, receivers)  # chunks of nearby texels
-        chunk = max(1024, SEARCH_CHUNK_QUERIES // k)
-        search_start = time.perf_counter()
-        for start in range(0, n, chunk):
-            part = order[start:start + chunk]
-            elevation = horizon_elevation(buffer, receivers[part], texels.normal[part],
-                                          phi0[part], k, horizon_opt.search)
-            visibility[part] = sky_visibility(elevation, texels.normal[part], phi0[part],
-                                              sky_opt.weighting)
-            advance(min(n, start + chunk), n)
-        search_seconds = time.perf_counter() - search_start
+    visibility = np.zeros(len(texels))
+    inside = np.zeros(len(texels), bool)
+    buffer, paths = None, {}
+    searched = ~covered if method == "hybrid" else np.full(len(texels), method == "horizon")
+    traced = ~searched
+
+    if searched.any():
+        with stage("height buffer"):
+            buffer, buffer_info = _height_buffer(corners, lo - centre, hi - centre, config)
+        with stage("search") as advance:
+            visibility[searched] = _search(buffer, texels, texel_ids, searched, config, advance)
+        queries = int(searched.sum()) * horizon_opt.directions
+        paths["horizon"] = {"texels": int(searched.sum()), "queries": queries,
+                            "seconds": stage.seconds["search"] + stage.seconds["height buffer"],
+                            "queries_per_second": queries / stage.seconds["search"],
+                            "height_buffer": buffer_info}
+    if traced.any():
+        with stage("rays") as advance:
+            rays_opt = config.rays
+            e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+            found = ray_sky_visibility(
+                ray_scene, np.cross(e1, e2), texels.position[traced], texels.normal[traced],
+                texel_ids[traced], rays_opt.samples, sky_opt.weighting, rays_opt.max_distance,
+                rays_opt.seed, epsilon, progress=advance)
+            visibility[traced] = found.visibility
+            inside[traced] = found.inside
+        paths["rays"] = {"texels": int(traced.sum()), "rays": found.rays,
+                         "inside_geometry": int(found.inside.sum()),
+                         "seconds": stage.seconds["rays"],
+                         "rays_per_second": found.rays / stage.seconds["rays"]}
 
     with stage("dilate"):
         shape = (atlas.pages, atlas.height, atlas.width)
@@ -186,16 +201,20 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
         values[texels.page, texels.y, texels.x, 3] = visibility
         chart = np.full(shape, -1, np.int64)
         chart[texels.page, texels.y, texels.x] = face_chart[texels.face]
-        values, _ = dilate_charts(values, chart, atlas_opt.padding)
+        holes = np.zeros(shape, bool)
+        holes[texels.page[inside], texels.y[inside], texels.x[inside]] = True
+        values, _ = dilate_charts(values, chart, atlas_opt.padding, holes=holes)
+        # texels inside geometry take the value dilation gave them
+        visibility[inside] = values[texels.page[inside], texels.y[inside], texels.x[inside], 3]
         pages = values.copy()
         pages[..., 3] = 0.0
         pages[texels.page, texels.y, texels.x, 3] = 1.0
         page_visibility = values[..., 3]
 
     result = BakeResult(scene=scene, config=config, atlas=atlas, texels=texels, centre=centre,
-                        buffer=buffer, visibility=visibility, covered=covered, pages=pages,
-                        page_visibility=page_visibility)
-    result.report = _report(result, face_instance, buffer_info, search_seconds, stage.seconds)
+                        buffer=buffer, visibility=visibility, covered=covered, inside=inside,
+                        pages=pages, page_visibility=page_visibility)
+    result.report = _report(result, face_instance, paths, stage.seconds)
     result.report["atlas"]["texels_per_unit_achieved"] = density
     if out_dir is not None:
         with stage("export"):
@@ -203,6 +222,27 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
         result.report["seconds"] = dict(stage.seconds)
         _write_report(result, out_dir)
     return result
+
+
+def _search(buffer: HeightBuffer, texels: Texels, texel_ids: np.ndarray, selected: np.ndarray,
+            config: BakeConfig, advance) -> np.ndarray:
+    """Horizon search and sky integral for the selected texels, in chunks of nearby texels."""
+    k = config.horizon.directions
+    index = np.flatnonzero(selected)
+    normals = texels.normal[index]
+    phi0 = direction_offsets(texel_ids[index], k)
+    receivers = receiver_points(texels.position[index], normals, buffer.cell_size)
+    visibility = np.empty(len(index))
+    order = spatial_order(buffer, receivers)
+    chunk = max(1024, SEARCH_CHUNK_QUERIES // k)
+    for start in range(0, len(index), chunk):
+        part = order[start:start + chunk]
+        elevation = horizon_elevation(buffer, receivers[part], normals[part], phi0[part], k,
+                                      config.horizon.search)
+        visibility[part] = sky_visibility(elevation, normals[part], phi0[part],
+                                          config.sky.weighting)
+        advance(min(len(index), start + chunk), len(index))
+    return visibility
 
 
 def _atlas_faces(scene: Scene, world: list[np.ndarray], atlas: Atlas, centre: np.ndarray):
@@ -263,26 +303,22 @@ def _stats(values: np.ndarray) -> dict:
             "max": float(values.max())}
 
 
-def _report(result: BakeResult, face_instance: np.ndarray, buffer_info: dict,
-            search_seconds: float, seconds: dict) -> dict:
+def _report(result: BakeResult, face_instance: np.ndarray, paths: dict, seconds: dict) -> dict:
     texels, atlas, scene = result.texels, result.atlas, result.scene
     instance = face_instance[texels.face]
-    queries = len(texels) * result.config.horizon.directions
     return {
         "baker_version": __version__,
         "scene": scene.name,
+        "method": result.config.shading.method,
         "settings": result.config.to_dict(),
         "seconds": dict(seconds),
         "texels": {"baked": len(texels), "covered": int(result.covered.sum()),
+                   "inside_geometry": int(result.inside.sum()),
                    "partial": int((~texels.centre_inside).sum()),
                    "degenerate_faces": texels.degenerate_faces},
         "atlas": {"pages": atlas.pages, "width": atlas.width, "height": atlas.height,
                   "utilization": atlas.utilization, "from_cache": atlas.cached},
-        "height_buffer": buffer_info,
-        "search": {"directions": result.config.horizon.directions,
-                   "mode": result.config.horizon.search, "queries": queries,
-                   "seconds": search_seconds,
-                   "queries_per_second": queries / search_seconds if search_seconds else None},
+        "paths": paths,
         "skipped_meshes": list(scene.skipped_meshes),
         "visibility": _stats(result.visibility),
         "meshes": {inst.name: _stats(result.visibility[instance == i])
@@ -305,9 +341,12 @@ def write_outputs(result: BakeResult, out_dir: str | Path) -> dict[str, object]:
     names = output_names(result.scene.name, result.atlas.pages)
     cfg = result.config
     header = {"version": __version__, "settings": json.dumps(cfg.to_dict(), sort_keys=True),
-              "directions": cfg.horizon.directions, "search": cfg.horizon.search,
-              "weighting": cfg.sky.weighting, "cell_size": float(result.buffer.cell_size),
+              "method": cfg.shading.method, "directions": cfg.horizon.directions,
+              "search": cfg.horizon.search, "samples": cfg.rays.samples,
+              "weighting": cfg.sky.weighting,
               "texels_per_unit": float(cfg.atlas.texels_per_unit)}
+    if result.buffer is not None:
+        header["cell_size"] = float(result.buffer.cell_size)
     for page, name in enumerate(names["exr"]):
         write_exr(out / name, result.pages[page], cfg.output.exr_dtype,
                   dict(header, page=page, pages=result.atlas.pages))

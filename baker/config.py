@@ -4,8 +4,10 @@ The schema is the same for a YAML file, for ``--set`` overrides and (later)
 for each job of a batch file::
 
     scene:   {up_axis: y, scale: 1.0}
+    shading: {method: horizon}
     atlas:   {texels_per_unit: 2.0, max_page_size: 2048, padding: 2}
     horizon: {directions: 16, search: hierarchical, cell_size: null, max_buffer_mb: 512}
+    rays:    {samples: 256, max_distance: null, seed: 0}
     sky:     {weighting: cosine, sky_color: [1, 1, 1]}
     output:  {exr_dtype: half}
 
@@ -44,6 +46,27 @@ class SceneOptions:
     up_axis: str = field(default="y", metadata=_choice("y", "z", doc="the file's up axis"))
     scale: float = field(default=1.0, metadata=_number(0.0, lo_open=True,
                                                         doc="metres per file unit"))
+
+
+@dataclass(frozen=True)
+class ShadingOptions:
+    """Which bake computes the sky visibility."""
+
+    method: str = field(default="horizon", metadata=_choice(
+        "horizon", "embree", "hybrid",
+        doc="horizon search, Embree rays, or the search with rays for covered texels"))
+
+
+@dataclass(frozen=True)
+class RaysOptions:
+    """The Embree ray bake (method embree, and covered texels of method hybrid)."""
+
+    samples: int = field(default=256, metadata=_number(1, 65536, integer=True,
+                                                       doc="rays per texel"))
+    max_distance: float | None = field(default=None, metadata=_number(
+        0.0, lo_open=True, optional=True, doc="ray length in metres (null: sky visibility)"))
+    seed: int = field(default=0, metadata=_number(0, 2**31 - 1, integer=True,
+                                                  doc="seed of the stratified directions"))
 
 
 @dataclass(frozen=True)
@@ -92,8 +115,10 @@ class BakeConfig:
     """Every setting of one bake."""
 
     scene: SceneOptions = field(default_factory=SceneOptions)
+    shading: ShadingOptions = field(default_factory=ShadingOptions)
     atlas: AtlasOptions = field(default_factory=AtlasOptions)
     horizon: HorizonOptions = field(default_factory=HorizonOptions)
+    rays: RaysOptions = field(default_factory=RaysOptions)
     sky: SkyOptions = field(default_factory=SkyOptions)
     output: OutputOptions = field(default_factory=OutputOptions)
 
@@ -106,8 +131,10 @@ class BakeConfig:
 
 SECTIONS: dict[str, type] = {
     "scene": SceneOptions,
+    "shading": ShadingOptions,
     "atlas": AtlasOptions,
     "horizon": HorizonOptions,
+    "rays": RaysOptions,
     "sky": SkyOptions,
     "output": OutputOptions,
 }

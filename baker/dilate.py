@@ -13,7 +13,8 @@ import numba
 import numpy as np
 
 
-def dilate_charts(image: np.ndarray, chart: np.ndarray, passes: int) -> tuple[np.ndarray, np.ndarray]:
+def dilate_charts(image: np.ndarray, chart: np.ndarray, passes: int,
+                  holes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Grow each chart ``passes`` texels into the empty space around it.
 
     Parameters
@@ -24,6 +25,9 @@ def dilate_charts(image: np.ndarray, chart: np.ndarray, passes: int) -> tuple[np
         Chart id of each baked texel, -1 where empty.
     passes : int
         Texels to grow by (the atlas padding is enough).
+    holes : (P, H, W) bool, optional
+        Baked texels whose values are invalid (inside geometry): they are
+        refilled first from their valid neighbours, however far that takes.
 
     Returns
     -------
@@ -31,14 +35,23 @@ def dilate_charts(image: np.ndarray, chart: np.ndarray, passes: int) -> tuple[np
     """
     image = np.ascontiguousarray(image, np.float32).copy()
     chart = np.ascontiguousarray(chart, np.int64).copy()
+    if holes is not None and holes.any():
+        owner = chart[holes]
+        chart[holes] = -1
+        while _dilate_once(image, chart, holes):
+            pass
+        # holes with no valid texel in reach keep their value and chart
+        left = holes & (chart < 0)
+        chart[left] = owner[left[holes]]
+    everywhere = np.ones(chart.shape, np.bool_)
     for _ in range(passes):
-        if not _dilate_once(image, chart):
+        if not _dilate_once(image, chart, everywhere):
             break
     return image, chart
 
 
 @numba.njit(parallel=True, cache=True)
-def _dilate_once(image, chart):
+def _dilate_once(image, chart, eligible):
     pages, height, width, channels = image.shape
     src_image = image.copy()
     src_chart = chart.copy()
@@ -47,7 +60,7 @@ def _dilate_once(image, chart):
         p = row // height
         y = row % height
         for x in range(width):
-            if src_chart[p, y, x] >= 0:
+            if src_chart[p, y, x] >= 0 or not eligible[p, y, x]:
                 continue
             owner = -1
             for dy in range(-1, 2):

@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from .heightbuffer import HeightBuffer
+from .sequences import hash_uniform
 
 SEARCH_MODES = ("hierarchical", "brute")
 
@@ -59,17 +60,10 @@ def receiver_points(points: np.ndarray, normals: np.ndarray, cell_size: float) -
 def direction_offsets(texel_ids: np.ndarray, directions: int) -> np.ndarray:
     """Per-texel rotation of the direction set, in [0, 2 pi / K) radians.
 
-    A deterministic integer hash (splitmix64) of the texel id: the paper's
-    banding along K fixed azimuths turns into fine noise, and a bake is
-    reproducible bit for bit.
+    A deterministic hash of the texel id: the paper's banding along K fixed
+    azimuths turns into fine noise, and a bake is reproducible bit for bit.
     """
-    z = np.asarray(texel_ids, np.uint64) + np.uint64(0x9E3779B97F4A7C15)
-    with np.errstate(over="ignore"):
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        z = z ^ (z >> np.uint64(31))
-    unit = (z >> np.uint64(11)).astype(np.float64) / float(1 << 53)
-    return unit * (2.0 * np.pi / directions)
+    return hash_uniform(texel_ids) * (2.0 * np.pi / directions)
 
 
 def horizon_elevation(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarray,

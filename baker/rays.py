@@ -39,8 +39,17 @@ class RayScene:
     def occluded(self, origins: np.ndarray, directions: np.ndarray,
                  max_distance: float = np.inf) -> np.ndarray:
         """(N,) bool: does the ray from each origin along each direction hit anything?"""
+        # OCCLUDED with output=False: 0 = occluded, -1 = clear (DESIGN.md 6)
+        return self._run(origins, directions, max_distance, "OCCLUDED") == 0
+
+    def first_hit(self, origins: np.ndarray, directions: np.ndarray,
+                  max_distance: float = np.inf) -> np.ndarray:
+        """(N,) int32: index of the first triangle each ray hits, -1 for none."""
+        return self._run(origins, directions, max_distance, "INTERSECT")
+
+    def _run(self, origins, directions, max_distance, query) -> np.ndarray:
         n = len(origins)
-        hit = np.empty(n, bool)
+        out = np.empty(n, np.int32)
 
         def run(start):
             stop = min(n, start + RAY_CHUNK)
@@ -48,10 +57,17 @@ class RayScene:
             d = np.ascontiguousarray(directions[start:stop], np.float32)
             # embreex overwrites dists in place: always pass a fresh array
             dists = np.full(stop - start, min(max_distance, 3.0e38), np.float32)
-            # OCCLUDED with output=False: 0 = occluded, -1 = clear (DESIGN.md 6)
-            hit[start:stop] = self._scene.run(o, d, dists=dists, query="OCCLUDED",
-                                              output=False) == 0
+            out[start:stop] = self._scene.run(o, d, dists=dists, query=query, output=False)
 
         with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
             list(pool.map(run, range(0, n, RAY_CHUNK)))
-        return hit
+        return out
+
+
+def surface_epsilon(extent: float, texel_size: float) -> float:
+    """Distance to move ray origins off a surface (embreex has no tnear).
+
+    Scale-aware: a thousandth of a texel, plus enough float32 steps at the
+    scene's extent (coordinates are scene-centred) to clear rounding.
+    """
+    return 1e-3 * texel_size + 4e-6 * extent

@@ -45,14 +45,15 @@ def main() -> None:
     bake(scene)  # compile every kernel once
     result = bake(scene)
     report = result.report
+    horizon = report["paths"]["horizon"]
+    grid = horizon["height_buffer"]
     print(f"scene {Path(args.scene).name}: {report['texels']['baked']} texels, "
           f"{report['atlas']['width']}x{report['atlas']['height']} x {report['atlas']['pages']} "
-          f"page(s), buffer {report['height_buffer']['columns']}x{report['height_buffer']['rows']}"
-          f" cells of {report['height_buffer']['cell_size']} m")
+          f"page(s), buffer {grid['columns']}x{grid['rows']} cells of {grid['cell_size']} m")
     for stage, seconds in report["seconds"].items():
         print(f"  {stage:<14} {seconds:8.3f} s")
-    print(f"  search: {report['search']['queries_per_second'] / 1e6:.2f} M queries/s "
-          f"({report['search']['directions']} directions)")
+    print(f"  search stage: {horizon['queries_per_second'] / 1e6:.2f} M queries/s "
+          f"({result.config.horizon.directions} directions, sky integral included)")
 
     texels = result.texels
     k = result.config.horizon.directions

@@ -72,23 +72,22 @@ def load_config(path: str | None, overrides: list[str]) -> BakeConfig:
 class _Progress:
     """Stage lines on stderr, with a live bar for long stages on a terminal."""
 
-    def __init__(self, stream, stages: int):
+    def __init__(self, stream):
         self.stream = stream
         self.live = stream.isatty()
         self.index = 0
-        self.stages = stages
 
     def __call__(self, event) -> None:
         if event.kind == "start":
             self.index += 1
-            self._line(f"[{self.index}/{self.stages}] {event.stage} ...", final=False)
+            self._line(f"[{self.index}] {event.stage} ...", final=False)
         elif event.kind == "progress" and self.live and event.total:
             filled = int(30 * event.done / event.total)
-            self._line(f"[{self.index}/{self.stages}] {event.stage} "
+            self._line(f"[{self.index}] {event.stage} "
                        f"[{'#' * filled}{'.' * (30 - filled)}] {event.done}/{event.total}",
                        final=False)
         elif event.kind == "end":
-            self._line(f"[{self.index}/{self.stages}] {event.stage:<14} {event.seconds:8.2f} s",
+            self._line(f"[{self.index}] {event.stage:<14} {event.seconds:8.2f} s",
                        final=True)
 
     def _line(self, text: str, final: bool) -> None:
@@ -118,7 +117,7 @@ def _bake(args) -> int:
         raise BakerError(f"{out}: the output folder is not writable; choose another with -o")
     cache = None if args.no_cache else Path(
         os.environ.get("BAKER_CACHE_DIR") or Path.home() / ".cache" / "baker")
-    progress = None if args.quiet else _Progress(sys.stderr, stages=7)
+    progress = None if args.quiet else _Progress(sys.stderr)
     result = bake(scene, config, out_dir=out, cache_dir=cache, progress=progress)
     report = result.report
     achieved = report["atlas"]["texels_per_unit_achieved"]

@@ -3,6 +3,8 @@
 scene:
   up_axis: y            # the file's up axis: y (glTF) or z
   scale: 1.0            # metres per file unit
+shading:
+  method: horizon       # horizon | embree (rays) | hybrid (search, rays for covered texels)
 atlas:
   texels_per_unit: 2.0  # lightmap texels per metre
   max_page_size: 2048   # largest atlas page side; bigger scenes get more pages
@@ -12,6 +14,10 @@ horizon:
   search: hierarchical  # hierarchical | brute (identical results; brute is the reference)
   cell_size: null       # height-buffer cell in metres; null = one lightmap texel
   max_buffer_mb: 512    # memory bound of the height buffer; cells grow to fit it
+rays:                   # the Embree bake (method embree, covered texels of hybrid)
+  samples: 256          # stratified rays per texel
+  max_distance: null    # ray length in metres; null = sky visibility, a number = ambient occlusion
+  seed: 0               # seed of the directions: the same seed gives the same bake bit for bit
 sky:
   weighting: cosine     # cosine (irradiance, open ground = 1) | solid_angle (sky view factor)
   sky_color: [1.0, 1.0, 1.0]  # linear RGB of the uniform sky

@@ -14,7 +14,7 @@ def test_stages_run_in_order_and_report_progress():
     events = []
     bake(shapes.demo_scene(), progress=events.append)
     starts = [e.stage for e in events if e.kind == "start"]
-    assert starts == ["unwrap", "rasterise", "height buffer", "covered", "search", "dilate"]
+    assert starts == ["unwrap", "rasterise", "covered", "height buffer", "search", "dilate"]
     ends = [e for e in events if e.kind == "end"]
     assert [e.stage for e in ends] == starts and all(e.seconds >= 0 for e in ends)
     progress = [e for e in events if e.kind == "progress"]
@@ -33,7 +33,7 @@ def test_bake_is_reproducible_and_search_modes_agree():
 def test_memory_bound_grows_the_cell_and_is_reported():
     cfg = config_from_dict({"horizon": {"cell_size": 0.01, "max_buffer_mb": 1}})
     result = bake(shapes.demo_scene(), cfg)
-    info = result.report["height_buffer"]
+    info = result.report["paths"]["horizon"]["height_buffer"]
     assert info["capped_by_memory_bound"] and info["cell_size"] > 0.01
     assert info["megabytes"] <= 1.0
     assert result.buffer.nbytes <= 2**20

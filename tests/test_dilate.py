@@ -32,3 +32,16 @@ def test_dilated_value_is_mean_of_neighbours():
     np.testing.assert_allclose(out[0, 0, 1], (3.0, 1.0))
     np.testing.assert_allclose(out[0, 1, 1], (3.0, 1.0))
     np.testing.assert_allclose(out[0, 1, 0], (2.0, 0.0))
+
+
+def test_holes_inside_a_chart_are_refilled_from_valid_neighbours():
+    image = np.zeros((1, 10, 10, 1), np.float32)
+    chart = np.full((1, 10, 10), -1)
+    chart[0, 1:9, 1:9], image[0, 1:9, 1:9, 0] = 3, 2.0
+    holes = np.zeros((1, 10, 10), bool)
+    holes[0, 2:8, 2:8] = True  # six texels across: needs three passes, more than padding
+    image[holes] = 99.0  # meaningless values from inside geometry
+    out, out_chart = dilate_charts(image, chart, passes=1, holes=holes)
+    np.testing.assert_array_equal(out[0, 1:9, 1:9, 0], 2.0)
+    assert (out_chart[0, 1:9, 1:9] == 3).all()
+    assert (out_chart[0] >= 0).sum() == 100  # and one texel of padding all round

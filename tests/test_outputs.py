@@ -55,7 +55,7 @@ def test_half_exr_keeps_half_precision(tmp_path):
 def test_report_lists_stages_and_counts(demo_bake):
     result, out = demo_bake
     report = json.loads((out / "demo.bake.json").read_text())
-    assert list(report["seconds"]) == ["unwrap", "rasterise", "height buffer", "covered",
+    assert list(report["seconds"]) == ["unwrap", "rasterise", "covered", "height buffer",
                                        "search", "dilate", "export"]
     assert report["texels"]["baked"] == len(result.texels)
     assert report["texels"]["covered"] == int(result.covered.sum()) > 0
