@@ -70,6 +70,8 @@ class BakeResult:
         the height buffer cannot model their sky, so they are approximate.
     inside : (N,) bool
         Texels the ray bake found inside geometry; their value is dilated in.
+    instance : (N,) int
+        Index of each texel's mesh instance in ``scene.instances``.
     pages : (P, H, W, 4) float32
         Dilated atlas pages: RGB = visibility * sky colour, A = coverage.
     page_visibility : (P, H, W) float32
@@ -87,6 +89,7 @@ class BakeResult:
     visibility: np.ndarray
     covered: np.ndarray
     inside: np.ndarray
+    instance: np.ndarray
     pages: np.ndarray
     page_visibility: np.ndarray
     report: dict = field(default_factory=dict)
@@ -213,8 +216,9 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
 
     result = BakeResult(scene=scene, config=config, atlas=atlas, texels=texels, centre=centre,
                         buffer=buffer, visibility=visibility, covered=covered, inside=inside,
-                        pages=pages, page_visibility=page_visibility)
-    result.report = _report(result, face_instance, paths, stage.seconds)
+                        instance=face_instance[texels.face], pages=pages,
+                        page_visibility=page_visibility)
+    result.report = _report(result, paths, stage.seconds)
     result.report["atlas"]["texels_per_unit_achieved"] = density
     if out_dir is not None:
         with stage("export"):
@@ -303,9 +307,8 @@ def _stats(values: np.ndarray) -> dict:
             "max": float(values.max())}
 
 
-def _report(result: BakeResult, face_instance: np.ndarray, paths: dict, seconds: dict) -> dict:
+def _report(result: BakeResult, paths: dict, seconds: dict) -> dict:
     texels, atlas, scene = result.texels, result.atlas, result.scene
-    instance = face_instance[texels.face]
     return {
         "baker_version": __version__,
         "scene": scene.name,
@@ -321,7 +324,7 @@ def _report(result: BakeResult, face_instance: np.ndarray, paths: dict, seconds:
         "paths": paths,
         "skipped_meshes": list(scene.skipped_meshes),
         "visibility": _stats(result.visibility),
-        "meshes": {inst.name: _stats(result.visibility[instance == i])
+        "meshes": {inst.name: _stats(result.visibility[result.instance == i])
                    for i, inst in enumerate(scene.instances)},
     }
 
@@ -338,6 +341,7 @@ def write_outputs(result: BakeResult, out_dir: str | Path) -> dict[str, object]:
     from .images import encode_png, write_exr
 
     out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
     names = output_names(result.scene.name, result.atlas.pages)
     cfg = result.config
     header = {"version": __version__, "settings": json.dumps(cfg.to_dict(), sort_keys=True),

@@ -51,16 +51,22 @@ def read_exr(path: str | Path) -> tuple[np.ndarray, dict[str, object]]:
         attributes
 
 
-def encode_png(gray: np.ndarray) -> bytes:
-    """8-bit grey PNG bytes of an (H, W) image with values in [0, 1] (linear, no transfer curve)."""
+def encode_png(image: np.ndarray) -> bytes:
+    """8-bit PNG bytes of an (H, W) grey or (H, W, 3) RGB image with values in [0, 1].
+
+    Values are stored linearly (no transfer curve): glTF reads occlusion
+    textures as linear data.
+    """
     import OpenImageIO as oiio
 
-    data = np.clip(np.rint(np.asarray(gray, np.float64) * 255.0), 0, 255).astype(np.uint8)
-    spec = oiio.ImageSpec(data.shape[1], data.shape[0], 1, "uint8")
+    data = np.clip(np.rint(np.asarray(image, np.float64) * 255.0), 0, 255).astype(np.uint8)
+    if data.ndim == 2:
+        data = data[:, :, None]
+    spec = oiio.ImageSpec(data.shape[1], data.shape[0], data.shape[2], "uint8")
     fd, tmp = tempfile.mkstemp(suffix=".png")
     os.close(fd)
     try:
-        _write_plain(tmp, spec, data[:, :, None])
+        _write_plain(tmp, spec, data)
         return Path(tmp).read_bytes()
     finally:
         os.unlink(tmp)

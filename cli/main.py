@@ -1,6 +1,8 @@
 """The ``baker`` command line.
 
     baker bake [SCENE] -o OUT [--config FILE] [--set KEY=VALUE ...]
+    baker compare [SCENE] -o OUT [--config FILE] [--set ...] [--against-config FILE]
+                  [--against-set KEY=VALUE ...]
 
 User mistakes print one line, ``baker: error: ...``, and exit 2; Ctrl-C
 exits 130.  Everything the core needs is validated here, at the edge.
@@ -26,13 +28,22 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="baker", description="Sky-light lightmap baker.")
     sub = parser.add_subparsers(dest="command", required=True)
     bake = sub.add_parser("bake", help="bake a scene's sky-visibility lightmap")
-    bake.add_argument("scene", nargs="?", help="glTF/GLB, OBJ or PLY file (default: built-in demo)")
-    bake.add_argument("-o", "--out", required=True, help="output folder")
-    bake.add_argument("--config", help="YAML configuration file")
-    bake.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                      help="override a setting, e.g. --set directions=64 (repeatable)")
-    bake.add_argument("--no-cache", action="store_true", help="do not reuse cached unwraps")
-    bake.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    compare = sub.add_parser("compare", help="bake a scene two ways and compare texel by texel "
+                                             "(default: the configured bake against Embree rays)")
+    for command in (bake, compare):
+        command.add_argument("scene", nargs="?",
+                             help="glTF/GLB, OBJ or PLY file (default: built-in demo)")
+        command.add_argument("-o", "--out", required=True, help="output folder")
+        command.add_argument("--config", help="YAML configuration file")
+        command.add_argument("--set", dest="overrides", action="append", default=[],
+                             metavar="KEY=VALUE",
+                             help="override a setting, e.g. --set directions=64 (repeatable)")
+        command.add_argument("--no-cache", action="store_true", help="do not reuse cached unwraps")
+        command.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    compare.add_argument("--against-config", help="YAML file of the second bake (default: the "
+                                                  "first bake's settings with method embree)")
+    compare.add_argument("--against-set", dest="against_overrides", action="append", default=[],
+                         metavar="KEY=VALUE", help="override a setting of the second bake")
     return parser
 
 
@@ -72,10 +83,11 @@ def load_config(path: str | None, overrides: list[str]) -> BakeConfig:
 class _Progress:
     """Stage lines on stderr, with a live bar for long stages on a terminal."""
 
-    def __init__(self, stream):
+    def __init__(self, stream, prefix: str = ""):
         self.stream = stream
         self.live = stream.isatty()
         self.index = 0
+        self.prefix = prefix
 
     def __call__(self, event) -> None:
         if event.kind == "start":
@@ -91,6 +103,7 @@ class _Progress:
                        final=True)
 
     def _line(self, text: str, final: bool) -> None:
+        text = self.prefix + text
         if self.live:
             self.stream.write("\r\033[K" + text + ("\n" if final else ""))
         elif final:
@@ -98,12 +111,11 @@ class _Progress:
         self.stream.flush()
 
 
-def _bake(args) -> int:
-    from baker.bake import bake
+def _prepare(args, config: BakeConfig):
+    """Scene, output folder and unwrap cache of a command, validated before any work."""
     from baker.scene import load_scene
     from baker.shapes import demo_scene
 
-    config = load_config(args.config, args.overrides)
     if args.scene is None:
         scene = demo_scene()
     else:
@@ -117,15 +129,27 @@ def _bake(args) -> int:
         raise BakerError(f"{out}: the output folder is not writable; choose another with -o")
     cache = None if args.no_cache else Path(
         os.environ.get("BAKER_CACHE_DIR") or Path.home() / ".cache" / "baker")
-    progress = None if args.quiet else _Progress(sys.stderr)
-    result = bake(scene, config, out_dir=out, cache_dir=cache, progress=progress)
-    report = result.report
+    return scene, out, cache
+
+
+def _warn_about_density(report: dict, config: BakeConfig) -> None:
     achieved = report["atlas"]["texels_per_unit_achieved"]
     if achieved < 0.95 * config.atlas.texels_per_unit:
         print(f"baker: warning: charts were shrunk to fit {config.atlas.max_page_size}-texel "
               f"pages: {achieved:.3g} texels per metre instead of "
               f"{config.atlas.texels_per_unit:g}; raise atlas.max_page_size or split the "
               "largest mesh", file=sys.stderr)
+
+
+def _bake(args) -> int:
+    from baker.bake import bake
+
+    config = load_config(args.config, args.overrides)
+    scene, out, cache = _prepare(args, config)
+    progress = None if args.quiet else _Progress(sys.stderr)
+    result = bake(scene, config, out_dir=out, cache_dir=cache, progress=progress)
+    report = result.report
+    _warn_about_density(report, config)
     if not args.quiet:
         vis = report["visibility"]
         print(f"baked {report['texels']['baked']} texels on {report['atlas']['pages']} page(s) "
@@ -136,12 +160,49 @@ def _bake(args) -> int:
     return 0
 
 
+def _compare(args) -> int:
+    import dataclasses
+
+    from baker.bake import bake
+    from baker.compare import compare_bakes, format_table, write_comparison
+    from baker.config import ShadingOptions
+
+    config = load_config(args.config, args.overrides)
+    if args.against_config or args.against_overrides:
+        against = load_config(args.against_config, args.against_overrides)
+    else:
+        against = dataclasses.replace(config, shading=ShadingOptions(method="embree"))
+    for section in ("scene", "atlas"):
+        if getattr(config, section) != getattr(against, section):
+            raise ConfigError(f"compare: the two bakes differ in '{section}' settings, so their "
+                              "texels would differ; compare bakes of one scene and atlas")
+    scene, out, cache = _prepare(args, config)
+    labels = (config.shading.method, against.shading.method)
+    if labels[0] == labels[1]:
+        labels = ("a", "b")
+    results = []
+    for label, cfg in zip(labels, (config, against)):
+        progress = None if args.quiet else _Progress(sys.stderr, prefix=f"{label}: ")
+        results.append(bake(scene, cfg, out_dir=out / label, cache_dir=cache,
+                            progress=progress))
+        _warn_about_density(results[-1].report, cfg)
+    summary = write_comparison(*results, compare_bakes(*results, labels), out)
+    if not args.quiet:
+        print(format_table(summary))
+        for name in [*summary["files"]["exr"], *summary["files"]["png"],
+                     summary["files"]["report"]]:
+            print(f"wrote {out / name}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     try:
         if args.command == "bake":
             return _bake(args)
+        if args.command == "compare":
+            return _compare(args)
     except BakerError as exc:
         print(f"baker: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

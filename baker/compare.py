@@ -1,0 +1,131 @@
+"""Texel-by-texel comparison of two bakes of one scene (``baker compare``).
+
+The usual pair is the horizon search against the Embree ray bake: the error
+of the fast method on the user's own scene, overall, per mesh, and split into
+height-field texels (the buffer models their sky) and covered texels (it
+cannot: eaves, arches, undersides).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import write_bytes_atomic
+from .bake import BakeResult
+from .errors import BakerError
+from .images import encode_png, write_exr
+
+
+def error_stats(difference: np.ndarray) -> dict:
+    """Summary of signed differences (b - a): mean, mean |d|, RMSE, p95 |d|, max |d|."""
+    if len(difference) == 0:
+        return {"texels": 0}
+    magnitude = np.abs(difference)
+    return {"texels": int(len(difference)), "mean": float(difference.mean()),
+            "mean_abs": float(magnitude.mean()), "rmse": float(np.sqrt((difference**2).mean())),
+            "p95_abs": float(np.percentile(magnitude, 95)), "max_abs": float(magnitude.max())}
+
+
+def compare_bakes(a: BakeResult, b: BakeResult, labels: tuple[str, str] = ("a", "b")) -> dict:
+    """Compare two bakes of the same texels.
+
+    Returns
+    -------
+    dict
+        ``labels``, ``seconds`` (total of each bake), and ``errors`` of b - a:
+        ``overall``, ``height_field``, ``covered`` and ``meshes`` (per instance
+        name), each as :func:`error_stats`.
+
+    Raises
+    ------
+    BakerError
+        When the bakes' texels differ (their atlas settings differ).
+    """
+    ta, tb = a.texels, b.texels
+    if len(ta) != len(tb) or not (np.array_equal(ta.page, tb.page) and
+                                  np.array_equal(ta.x, tb.x) and np.array_equal(ta.y, tb.y)):
+        raise BakerError("compare: the two bakes have different lightmap texels; give both "
+                         "the same scene and atlas settings")
+    difference = b.visibility - a.visibility
+    # texels inside geometry (either bake's rays say so) are never seen: leave them out
+    valid = ~(a.inside | b.inside)
+    covered = a.covered
+    return {
+        "labels": list(labels),
+        "methods": [a.config.shading.method, b.config.shading.method],
+        "seconds": {labels[0]: float(sum(a.report["seconds"].values())),
+                    labels[1]: float(sum(b.report["seconds"].values()))},
+        "excluded_inside_geometry": int((~valid).sum()),
+        "errors": {
+            "overall": error_stats(difference[valid]),
+            "height_field": error_stats(difference[valid & ~covered]),
+            "covered": error_stats(difference[valid & covered]),
+            "meshes": {inst.name: error_stats(difference[valid & (a.instance == i)])
+                       for i, inst in enumerate(a.scene.instances)},
+        },
+    }
+
+
+def difference_pages(a: BakeResult, b: BakeResult) -> np.ndarray:
+    """(P, H, W, 4) float32: RGB = b - a on compared texels, A = 1 there, 0 elsewhere."""
+    t = a.texels
+    valid = ~(a.inside | b.inside)
+    pages = np.zeros(a.pages.shape, np.float32)
+    pages[t.page[valid], t.y[valid], t.x[valid], :3] = (b.visibility - a.visibility)[valid, None]
+    pages[t.page[valid], t.y[valid], t.x[valid], 3] = 1.0
+    return pages
+
+
+def colour_map(difference: np.ndarray, mask: np.ndarray, limit: float) -> np.ndarray:
+    """(H, W, 3) in [0, 1]: blue (b below a) - white (equal) - red (b above a); grey off the mask."""
+    s = np.clip(difference / limit, -1.0, 1.0)[..., None]
+    white = np.ones(3)
+    rgb = np.where(s > 0, white + s * (np.array([0.85, 0.1, 0.1]) - white),
+                   white - s * (np.array([0.1, 0.25, 0.85]) - white))
+    return np.where(mask[..., None], rgb, 0.5)
+
+
+def write_comparison(a: BakeResult, b: BakeResult, summary: dict, out_dir: str | Path) -> dict:
+    """Write ``<stem>.diff.<page>.exr`` and ``.png`` and ``<stem>.compare.json``; return names."""
+    out = Path(out_dir)
+    stem = a.scene.name
+    pages = difference_pages(a, b)
+    errors = np.abs(pages[..., 0][pages[..., 3] > 0])
+    # colour range: the 99th percentile of |b - a|, so a few outliers do not wash it out
+    limit = max(float(np.percentile(errors, 99)) if len(errors) else 0.0, 1e-3)
+    names = {"exr": [], "png": [], "report": f"{stem}.compare.json"}
+    for page in range(len(pages)):
+        exr, png = f"{stem}.diff.{page}.exr", f"{stem}.diff.{page}.png"
+        write_exr(out / exr, pages[page], "float", {"labels": " - ".join(summary["labels"][::-1]),
+                                                    "page": page})
+        write_bytes_atomic(out / png, encode_png(colour_map(pages[page, ..., 0],
+                                                            pages[page, ..., 3] > 0, limit)))
+        names["exr"].append(exr)
+        names["png"].append(png)
+    summary = dict(summary, colour_limit=limit, files=names)
+    write_bytes_atomic(out / names["report"], (json.dumps(summary, indent=2) + "\n").encode())
+    return summary
+
+
+def format_table(summary: dict) -> str:
+    """The comparison as a readable table (one row per texel group)."""
+    la, lb = summary["labels"]
+    lines = [f"{lb} - {la} ({la} {summary['seconds'][la]:.2f} s, {lb} "
+             f"{summary['seconds'][lb]:.2f} s; {summary['excluded_inside_geometry']} texels "
+             "inside geometry left out)",
+             f"{'texels':<28} {'count':>9} {'mean':>9} {'mean|d|':>9} {'rmse':>9} "
+             f"{'p95|d|':>9} {'max|d|':>9}"]
+    errors = summary["errors"]
+    rows = [("all", errors["overall"]), ("height field", errors["height_field"]),
+            ("covered", errors["covered"])] + [(f"mesh {name}", stats)
+                                               for name, stats in errors["meshes"].items()]
+    for name, s in rows:
+        if s["texels"] == 0:
+            lines.append(f"{name[:28]:<28} {0:>9}")
+            continue
+        lines.append(f"{name[:28]:<28} {s['texels']:>9} {s['mean']:>+9.4f} {s['mean_abs']:>9.4f} "
+                     f"{s['rmse']:>9.4f} {s['p95_abs']:>9.4f} {s['max_abs']:>9.4f}")
+    return "\n".join(lines)

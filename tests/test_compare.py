@@ -1,0 +1,102 @@
+"""Comparisons: hybrid against rays on the village, and the ``baker compare`` command."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import DATA
+from test_cli import run
+
+from baker import shapes
+from baker.bake import bake
+from baker.compare import compare_bakes, format_table
+from baker.config import apply_overrides, config_from_dict
+from baker.images import read_exr
+from baker.scene import Scene, load_scene
+
+
+@pytest.fixture(scope="module")
+def village() -> Scene:
+    """The four houses and the tree, on a ground plane twice the village's extent."""
+    instances = [inst for path in sorted((DATA / "village").glob("*.glb"))
+                 for inst in load_scene(path).instances]
+    lo, hi = Scene(instances).bounds()
+    centre, size = (lo + hi) / 2, 2 * (hi - lo)[:2].max()
+    ground = shapes.plane("ground", size, size, center=(centre[0], centre[1], lo[2]))
+    return Scene(instances=instances + [ground], name="village")
+
+
+def _bake(scene, **settings):
+    return bake(scene, config_from_dict(apply_overrides({}, settings)))
+
+
+def test_hybrid_fixes_the_covered_texels_of_the_village(village):
+    reference = _bake(village, method="embree", samples=512, seed=99)
+    horizon = _bake(village, directions=32)
+    embree = _bake(village, method="embree", samples=256)
+    hybrid = _bake(village, method="hybrid", directions=32, samples=256)
+    covered = hybrid.covered
+    assert 0.2 < covered.mean() < 0.8  # eaves, the tree's canopy, under the houses
+
+    err = {name: compare_bakes(reference, r)["errors"]
+           for name, r in (("horizon", horizon), ("hybrid", hybrid))}
+    assert err["horizon"]["covered"]["mean_abs"] > 0.03  # the buffer is blind under eaves
+    assert err["hybrid"]["covered"]["mean_abs"] < 0.1 * err["horizon"]["covered"]["mean_abs"]
+    # elsewhere the hybrid is the horizon bake, texel for texel
+    np.testing.assert_array_equal(hybrid.visibility[~covered], horizon.visibility[~covered])
+
+    # cost: the hybrid traces exactly the Embree bake's rays of the covered texels...
+    embree_rays = embree.report["paths"]["rays"]["rays"]
+    hybrid_rays = hybrid.report["paths"]["rays"]["rays"]
+    assert hybrid_rays < embree_rays
+    assert hybrid.report["paths"]["rays"]["texels"] == covered.sum()
+    # ...so its ray time is about the covered fraction of the Embree bake's (loose bound:
+    # timings on a shared machine are noisy; benchmarks/ measures them properly)
+    fraction = hybrid_rays / embree_rays
+    assert hybrid.report["seconds"]["rays"] < 2.0 * fraction * embree.report["seconds"]["rays"] + 0.5
+
+
+def test_comparison_report_and_table():
+    scene = shapes.demo_scene()
+    a = _bake(scene, directions=8)
+    b = _bake(scene, directions=64)
+    summary = compare_bakes(a, b, ("k8", "k64"))
+    overall = summary["errors"]["overall"]
+    assert overall["texels"] == len(a.texels)
+    diff = b.visibility - a.visibility
+    assert overall["rmse"] == pytest.approx(np.sqrt((diff**2).mean()))
+    assert overall["max_abs"] == pytest.approx(np.abs(diff).max())
+    assert set(summary["errors"]["meshes"]) == {"ground", "L_building"}
+    table = format_table(summary)
+    assert "k64 - k8" in table and "height field" in table and "mesh L_building" in table
+
+
+def test_compare_command_on_the_demo(tmp_path):
+    out = tmp_path / "cmp"
+    proc = run("compare", "-o", out, "--set", "samples=64", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "embree - horizon" in proc.stdout and "covered" in proc.stdout
+    summary = json.loads((out / "demo.compare.json").read_text())
+    assert summary["methods"] == ["horizon", "embree"]
+    assert summary["errors"]["height_field"]["texels"] > 10000
+    assert summary["errors"]["height_field"]["mean_abs"] < 0.05
+    pixels, attrs = read_exr(out / "demo.diff.0.exr")
+    a = json.loads((out / "horizon" / "demo.bake.json").read_text())
+    assert (pixels[..., 3] > 0).sum() == summary["errors"]["overall"]["texels"]
+    assert a["method"] == "horizon" and (out / "embree" / "demo.lightmap.0.exr").is_file()
+    assert (out / "demo.diff.0.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_compare_two_configs_and_refuse_different_texels(tmp_path):
+    proc = run("compare", DATA / "delft.glb", "-o", tmp_path / "k", "--set", "directions=4",
+               "--against-set", "directions=32", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "k" / "delft.compare.json").read_text())
+    assert summary["labels"] == ["a", "b"] and summary["errors"]["overall"]["texels"] > 500000
+    proc = run("compare", "-o", tmp_path / "bad", "--against-set", "texels_per_unit=3",
+               cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "differ in 'atlas' settings" in proc.stderr and len(proc.stderr.splitlines()) == 1
+    assert not (tmp_path / "bad").exists()
