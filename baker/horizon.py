@@ -36,15 +36,24 @@ PARALLEL_CHUNK = 1024
 _MARGIN = 1e-9
 
 
+#: slope-scaled receiver offset, in cell diagonals per unit of n_h (see receiver_points)
+SLOPE_BIAS = 2.0
+
+
 def receiver_points(points: np.ndarray, normals: np.ndarray, cell_size: float) -> np.ndarray:
     """Offset receivers along their normals before the search.
 
-    The offset is ``cell_size * (1e-3 + sqrt(2) * n_h)`` with n_h the
-    horizontal part of the normal.  The sqrt(2) cell term is a slope-scaled
-    bias, as in shadow mapping: a solid-column cell of a sloped surface
-    reaches up to a cell diagonal times the slope above the surface under the
-    ray, and a receiver on a wall must leave the wall's own columns.  Level
-    ground gets only the small epsilon, so horizons over flat ground stay exact.
+    The offset is ``cell_size * (1e-3 + SLOPE_BIAS * sqrt(2) * n_h)`` with n_h
+    the horizontal part of the normal: a slope-scaled bias, as in shadow
+    mapping.  A solid-column cell of a plane of slope s reaches up to a cell
+    diagonal times tan s above the plane under the ray, and lifting the
+    receiver by that much (one diagonal along the normal) keeps a plane from
+    shadowing itself exactly.  Curved surfaces and smooth (interpolated)
+    normals need more: the faces around a texel can be steeper than its
+    normal says, so the bias is twice that (measured on a smooth terrain
+    against Embree: the worst texel's error drops from 0.2 to 0.012).  A
+    receiver on a wall leaves the wall's own columns; level ground gets only
+    the small epsilon, so horizons over flat ground stay exact.
 
     Parameters
     ----------
@@ -53,7 +62,7 @@ def receiver_points(points: np.ndarray, normals: np.ndarray, cell_size: float) -
     cell_size : float, metres
     """
     nh = np.hypot(normals[:, 0], normals[:, 1])
-    offset = cell_size * (1e-3 + np.sqrt(2.0) * nh)
+    offset = cell_size * (1e-3 + SLOPE_BIAS * np.sqrt(2.0) * nh)
     return points + normals * offset[:, None]
 
 

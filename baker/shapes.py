@@ -94,6 +94,24 @@ def pit_rim(name: str, radius: float, depth: float, outer: float, segments: int 
                      np.concatenate([normals, np.tile([0.0, 0, 1], (segments + 1, 1))]))
 
 
+def heightfield(name: str, heights: np.ndarray, spacing: float, origin=(0.0, 0.0)) -> MeshInstance:
+    """Terrain mesh of a (rows, columns) grid of heights, ``spacing`` metres apart.
+
+    Vertices are shared and carry smooth normals (central differences), as a
+    terrain would; row j lies at y = origin[1] + j * spacing.
+    """
+    rows, cols = heights.shape
+    y, x = np.mgrid[0:rows, 0:cols].astype(float) * spacing
+    vertices = np.column_stack([x.ravel() + origin[0], y.ravel() + origin[1], heights.ravel()])
+    gy, gx = np.gradient(heights, spacing)
+    normals = np.column_stack([-gx.ravel(), -gy.ravel(), np.ones(rows * cols)])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    i = (np.arange(rows - 1)[:, None] * cols + np.arange(cols - 1)[None, :]).ravel()
+    faces = np.concatenate([np.column_stack([i, i + 1, i + cols + 1]),
+                            np.column_stack([i, i + cols + 1, i + cols])])
+    return _instance(name, vertices, faces, normals)
+
+
 def demo_scene() -> Scene:
     """The seed paper's scene: an L-shaped building on a ground plane."""
     footprint = [(-10, -8), (10, -8), (10, -1), (-3, -1), (-3, 10), (-10, 10)]

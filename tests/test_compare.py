@@ -100,3 +100,27 @@ def test_compare_two_configs_and_refuse_different_texels(tmp_path):
     assert proc.returncode == 2
     assert "differ in 'atlas' settings" in proc.stderr and len(proc.stderr.splitlines()) == 1
     assert not (tmp_path / "bad").exists()
+
+
+def test_horizon_and_embree_agree_on_a_height_field():
+    """Smooth terrain (no overhangs): the two methods agree texel by texel.
+
+    Tolerance per texel: 0.015 for the height buffer (0.25 m cells: in hollows
+    a cell's max, at its far corner, stands above the ground under the ray;
+    measured worst 0.012) plus 4 binomial standard errors of the 1024-sample
+    Embree estimate; over all texels the mean |difference| stays under 0.003.
+    """
+    from conftest import bake_instances
+
+    y, x = np.mgrid[0:41, 0:41] * 1.0
+    z = (3 * np.exp(-((x - 12) ** 2 + (y - 20) ** 2) / 20)
+         + 5 * np.exp(-((x - 28) ** 2 + (y - 14) ** 2) / 30) + 0.8 * np.sin(x / 3) * np.cos(y / 4))
+    terrain = [shapes.heightfield("terrain", z, 1.0)]
+    horizon = bake_instances(terrain, directions=128, cell_size=0.25)
+    rays = bake_instances(terrain, method="embree", samples=1024)
+    assert not horizon.covered.any() and len(horizon.texels) > 5000
+    d = horizon.visibility - rays.visibility
+    se = np.sqrt(rays.visibility * (1 - rays.visibility) / 1024)
+    assert (np.abs(d) <= 0.015 + 4 * se).all()
+    assert np.percentile(np.abs(d), 99) < 0.01
+    assert np.abs(d).mean() < 0.003 and abs(d.mean()) < 0.002

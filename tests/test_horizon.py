@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from baker.heightbuffer import HeightBuffer, max_pyramid
-from baker.horizon import direction_offsets, horizon_elevation, receiver_points
+from baker.horizon import SLOPE_BIAS, direction_offsets, horizon_elevation, receiver_points
 
 
 def _random_buffer(rng, rows, cols, cell, empty_fraction=0.2):
@@ -102,7 +102,7 @@ def test_receiver_offset_is_slope_scaled():
     normals = np.array([[0, 0, 1.0], [1.0, 0, 0]])
     moved = receiver_points(points, normals, cell_size=0.5)
     assert moved[0, 2] == pytest.approx(0.5e-3)
-    assert moved[1, 0] == pytest.approx(0.5 * (1e-3 + np.sqrt(2)))
+    assert moved[1, 0] == pytest.approx(0.5 * (1e-3 + SLOPE_BIAS * np.sqrt(2)))
 
 
 def test_hierarchical_equals_brute_on_delft(delft_path):
