@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from .rays import RayScene
@@ -49,32 +50,64 @@ class RayVisibility:
 
 
 def sample_directions(normals: np.ndarray, texel_ids: np.ndarray, samples: int, seed: int,
-                      weighting: str) -> np.ndarray:
-    """(N, S, 3) unit ray directions per texel, world frame (z up)."""
-    base = hammersley(samples)
+                      weighting: str, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
+    """Ray directions per texel and which of them can reach the sky.
+
+    Returns
+    -------
+    directions : (N, S, 3) unit vectors, world frame (z up), of ``dtype``
+    sky : (N, S) bool
+        False for directions below the horizon (cosine) or below the tangent
+        plane (solid angle): blocked without tracing.
+    """
     shift = np.stack([hash_uniform(texel_ids, 2 * seed), hash_uniform(texel_ids, 2 * seed + 1)],
                      axis=-1)
-    u = (base[None, :, :] + shift[:, None, :]) % 1.0
-    phi = 2 * np.pi * u[..., 1]
-    if weighting == "solid_angle":
-        z = u[..., 0]  # uniform in z is uniform in solid angle
-        r = np.sqrt(1 - z * z)
-        return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=-1)
-    r = np.sqrt(u[..., 0])
-    local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1 - u[..., 0])], axis=-1)
-    tangent, bitangent = _frame(normals)
-    return (local[..., 0:1] * tangent[:, None] + local[..., 1:2] * bitangent[:, None]
-            + local[..., 2:3] * normals[:, None])
+    directions = np.empty((len(normals), samples, 3), dtype)
+    sky = np.empty((len(normals), samples), np.bool_)
+    _directions(np.ascontiguousarray(normals, np.float64), shift, hammersley(samples),
+                weighting == "cosine", directions, sky)
+    return directions, sky
 
 
-def _frame(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Orthonormal tangents of unit normals (Duff et al. 2017, no branch on the pole)."""
-    sign = np.where(n[:, 2] >= 0, 1.0, -1.0)
-    a = -1.0 / (sign + n[:, 2])
-    b = n[:, 0] * n[:, 1] * a
-    tangent = np.column_stack([1 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]])
-    bitangent = np.column_stack([b, sign + n[:, 1] ** 2 * a, -n[:, 1]])
-    return tangent, bitangent
+@numba.njit(cache=True)
+def _tally(texel, prim, dirs, face_normals, visible, back):
+    """Per texel: rays that reached the sky, and rays that hit a back face."""
+    for r in range(len(prim)):
+        p = prim[r]
+        if p < 0:
+            visible[texel[r]] += 1
+        elif (dirs[r, 0] * face_normals[p, 0] + dirs[r, 1] * face_normals[p, 1]
+              + dirs[r, 2] * face_normals[p, 2]) > 0.0:
+            back[texel[r]] += 1
+
+
+@numba.njit(parallel=True, cache=True)
+def _directions(normals, shift, base, cosine, out, sky):
+    for i in numba.prange(len(normals)):
+        nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
+        # orthonormal tangents without a branch at the pole (Duff et al. 2017)
+        sign = 1.0 if nz >= 0.0 else -1.0
+        a = -1.0 / (sign + nz)
+        b = nx * ny * a
+        tx, ty, tz = 1.0 + sign * nx * nx * a, sign * b, -sign * nx
+        bx, by, bz = b, sign + ny * ny * a, -ny
+        for s in range(base.shape[0]):
+            u = (base[s, 0] + shift[i, 0]) % 1.0
+            phi = 2.0 * np.pi * ((base[s, 1] + shift[i, 1]) % 1.0)
+            if cosine:
+                r = np.sqrt(u)
+                lx, ly, lz = r * np.cos(phi), r * np.sin(phi), np.sqrt(1.0 - u)
+                dx = lx * tx + ly * bx + lz * nx
+                dy = lx * ty + ly * by + lz * ny
+                dz = lx * tz + ly * bz + lz * nz
+                sky[i, s] = dz > 0.0  # below the horizon: the ground at infinity
+            else:
+                r = np.sqrt(1.0 - u * u)  # uniform in z is uniform in solid angle
+                dx, dy, dz = r * np.cos(phi), r * np.sin(phi), u
+                sky[i, s] = dx * nx + dy * ny + dz * nz > 0.0
+            out[i, s, 0] = dx
+            out[i, s, 1] = dy
+            out[i, s, 2] = dz
 
 
 def ray_sky_visibility(scene: RayScene, face_normals: np.ndarray, points: np.ndarray,
@@ -113,22 +146,16 @@ def ray_sky_visibility(scene: RayScene, face_normals: np.ndarray, points: np.nda
     batch = max(1, RAY_BATCH // samples)
     for start in range(0, n, batch):
         part = slice(start, min(n, start + batch))
-        d = sample_directions(normals[part], texel_ids[part], samples, seed, weighting)
-        if weighting == "cosine":
-            candidate = d[..., 2] > 0  # below the horizon: the ground at infinity
-        else:
-            candidate = np.einsum("nsc,nc->ns", d, normals[part]) > 0
-        texel, sample = np.nonzero(candidate)
-        origins = points[part][texel] + normals[part][texel] * epsilon
-        dirs = d[texel, sample]
-        prim = scene.first_hit(origins, dirs, length)
-        hit = prim >= 0
-        is_back = np.zeros(len(prim), bool)
-        is_back[hit] = np.einsum("nc,nc->n", dirs[hit], face_normals[prim[hit]]) > 0
+        d, sky = sample_directions(normals[part], texel_ids[part], samples, seed, weighting,
+                                   np.float32)
         count = part.stop - part.start
-        visible[part] = np.bincount(texel[~hit], minlength=count)
-        traced[part] = np.bincount(texel, minlength=count)
-        back[part] = np.bincount(texel[is_back], minlength=count)
+        per_texel = sky.sum(axis=1)
+        texel = np.repeat(np.arange(count), per_texel)
+        origins = (points[part] + normals[part] * epsilon).astype(np.float32)[texel]
+        dirs = d[sky]
+        prim = scene.first_hit(origins, dirs, length)
+        traced[part] = per_texel
+        _tally(texel, prim, dirs, face_normals, visible[part], back[part])
         if progress is not None:
             progress(part.stop, n)
     return RayVisibility(visibility=visible / samples, inside=back * 2 > traced,

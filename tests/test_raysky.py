@@ -13,7 +13,9 @@ from baker.raysky import sample_directions
 @pytest.mark.parametrize("normal", [(0, 0, 1.0), (1.0, 0, 0), (0, 0, -1.0), (0.6, 0, 0.8)])
 def test_cosine_directions_are_cosine_distributed_about_the_normal(normal):
     n = np.array([normal])
-    d = sample_directions(n, np.arange(1), 4096, seed=3, weighting="cosine")[0]
+    d, sky = sample_directions(n, np.arange(1), 4096, seed=3, weighting="cosine")
+    d, sky = d[0], sky[0]
+    np.testing.assert_array_equal(sky, d[:, 2] > 0)
     np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-12)
     cos = d @ n[0]
     assert (cos > 0).all()
@@ -22,7 +24,7 @@ def test_cosine_directions_are_cosine_distributed_about_the_normal(normal):
 
 
 def test_solid_angle_directions_are_uniform_over_the_upper_hemisphere():
-    d = sample_directions(np.array([[0.0, 0, 1]]), np.arange(1), 4096, 0, "solid_angle")[0]
+    d = sample_directions(np.array([[0.0, 0, 1]]), np.arange(1), 4096, 0, "solid_angle")[0][0]
     assert (d[:, 2] > 0).all() and d[:, 2].mean() == pytest.approx(0.5, abs=2e-3)
     assert np.abs(d[:, :2].mean(axis=0)).max() < 5e-3
 
