@@ -50,10 +50,13 @@ def receiver_points(points: np.ndarray, normals: np.ndarray, cell_size: float) -
     receiver by that much (one diagonal along the normal) keeps a plane from
     shadowing itself exactly.  Curved surfaces and smooth (interpolated)
     normals need more: the faces around a texel can be steeper than its
-    normal says, so the bias is twice that (measured on a smooth terrain
-    against Embree: the worst texel's error drops from 0.2 to 0.012).  A
-    receiver on a wall leaves the wall's own columns; level ground gets only
-    the small epsilon, so horizons over flat ground stay exact.
+    normal says, so on gentle slopes the bias is ``SLOPE_BIAS`` diagonals
+    (measured on a smooth terrain against Embree: the worst texel's error drops
+    from 0.2 to 0.012), fading to one diagonal on a wall, which only has to
+    leave its own columns (more would move it across the street: on delft.glb
+    the walls' mean |error| against Embree is 0.078 this way, 0.097 with the
+    full bias).  Level ground gets only the small epsilon, so horizons over
+    flat ground stay exact.
 
     Parameters
     ----------
@@ -62,7 +65,9 @@ def receiver_points(points: np.ndarray, normals: np.ndarray, cell_size: float) -
     cell_size : float, metres
     """
     nh = np.hypot(normals[:, 0], normals[:, 1])
-    offset = cell_size * (1e-3 + SLOPE_BIAS * np.sqrt(2.0) * nh)
+    # the extra bias fades out towards vertical: a wall only has to leave its columns
+    slope_bias = 1.0 + (SLOPE_BIAS - 1.0) * np.abs(normals[:, 2])
+    offset = cell_size * (1e-3 + slope_bias * np.sqrt(2.0) * nh)
     return points + normals * offset[:, None]
 
 

@@ -98,11 +98,15 @@ def test_direction_offsets_deterministic_and_in_range():
 
 
 def test_receiver_offset_is_slope_scaled():
-    points = np.zeros((2, 3))
-    normals = np.array([[0, 0, 1.0], [1.0, 0, 0]])
+    points = np.zeros((3, 3))
+    s = 0.3
+    normals = np.array([[0, 0, 1.0], [1.0, 0, 0], [np.sin(s), 0, np.cos(s)]])
     moved = receiver_points(points, normals, cell_size=0.5)
-    assert moved[0, 2] == pytest.approx(0.5e-3)
-    assert moved[1, 0] == pytest.approx(0.5 * (1e-3 + SLOPE_BIAS * np.sqrt(2)))
+    assert moved[0, 2] == pytest.approx(0.5e-3)  # level: only the epsilon
+    assert moved[1, 0] == pytest.approx(0.5 * (1e-3 + np.sqrt(2)))  # a wall leaves its columns
+    # a slope: SLOPE_BIAS diagonals (fading as it steepens) along the normal
+    bias = 1 + (SLOPE_BIAS - 1) * np.cos(s)
+    assert np.linalg.norm(moved[2]) == pytest.approx(0.5 * (1e-3 + bias * np.sqrt(2) * np.sin(s)))
 
 
 def test_hierarchical_equals_brute_on_delft(delft_path):
