@@ -140,9 +140,12 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
     centre = (lo + hi) / 2  # all later geometry is relative to this, in float64
 
     with stage("unwrap"):
-        atlas = unwrap([(v - centre, inst.faces) for v, inst in zip(world, scene.instances)],
-                       atlas_opt.texels_per_unit, atlas_opt.max_page_size, atlas_opt.padding,
-                       cache_dir=cache_dir)
+        # in texel units and without the node's rotation and translation: the layout
+        # (and its cache entry) does not change when a scene is moved, turned or scaled
+        # together with its texel density
+        atlas = unwrap([(_unwrap_frame(inst) * atlas_opt.texels_per_unit, inst.faces)
+                        for inst in scene.instances], 1.0, atlas_opt.max_page_size,
+                       atlas_opt.padding, cache_dir=cache_dir)
 
     with stage("rasterise"):
         corners, corner_normals, face_page, face_chart, face_instance = _atlas_faces(
@@ -247,6 +250,16 @@ def _search(buffer: HeightBuffer, texels: Texels, texel_ids: np.ndarray, selecte
                                           config.sky.weighting)
         advance(min(len(index), start + chunk), len(index))
     return visibility
+
+
+def _unwrap_frame(inst) -> np.ndarray:
+    """(V, 3) mesh-local vertices stretched as the node stretches them, unrotated, metres.
+
+    The symmetric factor S of the polar decomposition to_world = R S keeps
+    every length and area of the placed mesh and drops its rotation.
+    """
+    u, sigma, vt = np.linalg.svd(inst.to_world[:3, :3])
+    return inst.vertices @ (vt.T * sigma @ vt).T
 
 
 def _atlas_faces(scene: Scene, world: list[np.ndarray], atlas: Atlas, centre: np.ndarray):

@@ -9,6 +9,7 @@ own lightmap.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -88,6 +89,12 @@ class Scene:
     name: str = "scene"
     output_frame: np.ndarray = field(default_factory=lambda: np.linalg.inv(Y_UP_TO_Z_UP))
     skipped_meshes: list[str] = field(default_factory=list)
+
+    def transformed(self, matrix: np.ndarray) -> "Scene":
+        """The scene with every instance moved by a (4, 4) world-frame transform."""
+        return dataclasses.replace(self, instances=[
+            dataclasses.replace(inst, to_world=np.asarray(matrix, np.float64) @ inst.to_world)
+            for inst in self.instances])
 
     def bounds(self) -> np.ndarray:
         """(2, 3) world-space min and max corner of all instances."""
