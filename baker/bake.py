@@ -238,7 +238,8 @@ def _search(buffer: HeightBuffer, texels: Texels, texel_ids: np.ndarray, selecte
     index = np.flatnonzero(selected)
     normals = texels.normal[index]
     phi0 = direction_offsets(texel_ids[index], k)
-    receivers = receiver_points(texels.position[index], normals, buffer.cell_size)
+    receivers = receiver_points(texels.position[index], normals, buffer.cell_size,
+                                texels.face_normal[index])
     visibility = np.empty(len(index))
     order = spatial_order(buffer, receivers)
     chunk = max(1024, SEARCH_CHUNK_QUERIES // k)

@@ -40,34 +40,41 @@ _MARGIN = 1e-9
 SLOPE_BIAS = 2.0
 
 
-def receiver_points(points: np.ndarray, normals: np.ndarray, cell_size: float) -> np.ndarray:
+def receiver_points(points: np.ndarray, normals: np.ndarray, cell_size: float,
+                    face_normals: np.ndarray | None = None) -> np.ndarray:
     """Offset receivers along their normals before the search.
 
-    The offset is ``cell_size * (1e-3 + SLOPE_BIAS * sqrt(2) * n_h)`` with n_h
-    the horizontal part of the normal: a slope-scaled bias, as in shadow
-    mapping.  A solid-column cell of a plane of slope s reaches up to a cell
-    diagonal times tan s above the plane under the ray, and lifting the
-    receiver by that much (one diagonal along the normal) keeps a plane from
-    shadowing itself exactly.  Curved surfaces and smooth (interpolated)
-    normals need more: the faces around a texel can be steeper than its
-    normal says, so on gentle slopes the bias is ``SLOPE_BIAS`` diagonals
-    (measured on a smooth terrain against Embree: the worst texel's error drops
-    from 0.2 to 0.012), fading to one diagonal on a wall, which only has to
-    leave its own columns (more would move it across the street: on delft.glb
-    the walls' mean |error| against Embree is 0.078 this way, 0.097 with the
-    full bias).  Level ground gets only the small epsilon, so horizons over
-    flat ground stay exact.
+    The offset is ``cell_size * (1e-3 + b * sqrt(2) * n_h)`` along the normal,
+    with n_h the horizontal part of the steeper of the shading and the face
+    normal: a slope-scaled bias, as in shadow mapping.  A solid-column cell of
+    a plane of slope s reaches up to a cell diagonal times tan s above the
+    plane under the ray, and lifting the receiver by that much (one diagonal
+    along the normal, b = 1) keeps a plane from shadowing itself exactly.
+    Curved surfaces need more: the faces around a texel can be steeper than
+    its own, so on gentle slopes b is ``SLOPE_BIAS`` (measured on a smooth
+    terrain against Embree: the worst texel's error drops from 0.2 to 0.012),
+    fading to 1 on a wall, which only has to leave its own columns (more would
+    move it across the street: on delft.glb the walls' mean |error| against
+    Embree is 0.078 this way, 0.097 with the full bias).  The face normal
+    matters where smooth normals lie: at a sharp peak the interpolated normal
+    points up while the faces are steep.  Level ground gets only the small
+    epsilon, so horizons over flat ground stay exact.
 
     Parameters
     ----------
     points : (N, 3) float64
-    normals : (N, 3) float64, unit
+    normals : (N, 3) float64, unit shading normals
     cell_size : float, metres
+    face_normals : (N, 3) float64, unit, optional
+        Geometric normals of the texels' triangles.
     """
-    nh = np.hypot(normals[:, 0], normals[:, 1])
+    slope = np.abs(normals[:, 2])
+    if face_normals is not None:
+        slope = np.minimum(slope, np.abs(face_normals[:, 2]))
+    nh = np.sqrt(np.clip(1.0 - slope**2, 0.0, 1.0))
     # the extra bias fades out towards vertical: a wall only has to leave its columns
-    slope_bias = 1.0 + (SLOPE_BIAS - 1.0) * np.abs(normals[:, 2])
-    offset = cell_size * (1e-3 + slope_bias * np.sqrt(2.0) * nh)
+    bias = 1.0 + (SLOPE_BIAS - 1.0) * slope
+    offset = cell_size * (1e-3 + bias * np.sqrt(2.0) * nh)
     return points + normals * offset[:, None]
 
 

@@ -32,6 +32,8 @@ class Texels:
         World position relative to the scene centre, metres (z up).
     normal : (N, 3) float64
         Unit interpolated normal.
+    face_normal : (N, 3) float64
+        Unit geometric normal of the sampled triangle.
     face : (N,) int64
         Index of the sampled triangle in the concatenated face list.
     centre_inside : (N,) bool
@@ -46,6 +48,7 @@ class Texels:
     y: np.ndarray
     position: np.ndarray
     normal: np.ndarray
+    face_normal: np.ndarray
     face: np.ndarray
     centre_inside: np.ndarray
     degenerate_faces: int
@@ -82,16 +85,21 @@ def rasterize_atlas(uv: np.ndarray, face_page: np.ndarray, corners: np.ndarray,
     w = weights[page, y, x]
     position = np.einsum("nk,nkc->nc", w, corners[face])
     normal = np.einsum("nk,nkc->nc", w, corner_normals[face].astype(np.float64))
-    length = np.linalg.norm(normal, axis=1)
-    flat = length < 1e-12
-    if flat.any():
-        tri = corners[face[flat]]
-        normal[flat] = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        length[flat] = np.linalg.norm(normal[flat], axis=1)
-    normal /= np.maximum(length, 1e-300)[:, None]
+    tri = corners[face]
+    face_normal = _unit(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+    normal = _unit(normal)
+    # zero interpolated normals (opposite corners cancel) fall back to the face's
+    flat = ~normal.any(axis=1)
+    normal[flat] = face_normal[flat]
     return Texels(page=page.astype(np.int32), x=x.astype(np.int32), y=y.astype(np.int32),
-                  position=position, normal=normal, face=face,
+                  position=position, normal=normal, face_normal=face_normal, face=face,
                   centre_inside=dist[page, y, x] == 0.0, degenerate_faces=int(degenerate))
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    """Rows scaled to unit length; zero rows stay zero (a zero-area face has no normal)."""
+    length = np.linalg.norm(v, axis=1, keepdims=True)
+    return np.divide(v, length, out=np.zeros_like(v), where=length > 1e-300)
 
 
 @numba.njit(cache=True)

@@ -70,7 +70,7 @@ def main() -> None:
         cell = float(max(hi[:2] - lo[:2]) / size)
         origin, shape = buffer_grid(lo[:2], hi[:2], cell, 0)
         buffer = build_height_buffer(corners, origin, cell, shape)
-        points = receiver_points(texels.position, texels.normal, cell)
+        points = receiver_points(texels.position, texels.normal, cell, texels.face_normal)
         phi0 = direction_offsets(np.arange(len(texels)), k)
         rate = {}
         for mode, pick in (("brute", subset), ("hier_subset", subset),

@@ -117,7 +117,8 @@ def test_hierarchical_equals_brute_on_delft(delft_path):
     result = bake(load_scene(delft_path))
     texels = result.texels
     pick = np.random.default_rng(0).choice(len(texels), 20000, replace=False)
-    points = receiver_points(texels.position[pick], texels.normal[pick], result.buffer.cell_size)
+    points = receiver_points(texels.position[pick], texels.normal[pick], result.buffer.cell_size,
+                             texels.face_normal[pick])
     phi0 = direction_offsets(pick, 16)
     hier = horizon_elevation(result.buffer, points, texels.normal[pick], phi0, 16, "hierarchical")
     brute = horizon_elevation(result.buffer, points, texels.normal[pick], phi0, 16, "brute")
