@@ -139,6 +139,8 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
     lo, hi = points.min(axis=0), points.max(axis=0)
     centre = (lo + hi) / 2  # all later geometry is relative to this, in float64
 
+    _check_memory(scene, world, lo, hi, config)
+
     with stage("unwrap"):
         # in texel units and without the node's rotation and translation: the layout
         # (and its cache entry) does not change when a scene is moved, turned or scaled
@@ -280,6 +282,38 @@ def _atlas_faces(scene: Scene, world: list[np.ndarray], atlas: Atlas, centre: np
         owner.append(np.full(len(uv.faces), index))
     return (np.concatenate(corners), np.concatenate(normals), np.concatenate(pages),
             np.concatenate(charts), np.concatenate(owner))
+
+
+#: bytes per atlas texel while baking: raster scratch (face, distance, weights),
+#: the RGBA pages, the dilation copies and the chart ids
+BYTES_PER_ATLAS_TEXEL = 8 + 8 + 24 + 3 * 16 + 2 * 8
+
+
+def _check_memory(scene: Scene, world: list[np.ndarray], lo: np.ndarray, hi: np.ndarray,
+                  config: BakeConfig) -> None:
+    """Refuse, before any work, a bake whose atlas or height buffer would not fit its bound."""
+    area = sum(np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum() / 2
+               for t in (v[inst.faces] for v, inst in zip(world, scene.instances)))
+    # xatlas packs at better than 50% (Godot and our scenes: 80-90%)
+    texels = 2.0 * area * config.atlas.texels_per_unit**2
+    need = texels * BYTES_PER_ATLAS_TEXEL / 2**20
+    if need > config.atlas.max_memory_mb:
+        raise BakerError(
+            f"{scene.name}: the lightmap atlas would need about {need:,.0f} MiB "
+            f"({texels / 1e6:,.1f} M texels for {area:,.0f} m2 at "
+            f"{config.atlas.texels_per_unit:g} texels per metre), over "
+            f"atlas.max_memory_mb = {config.atlas.max_memory_mb:g}; lower "
+            "atlas.texels_per_unit or raise atlas.max_memory_mb")
+    opt = config.horizon
+    if opt.cell_size is not None and config.shading.method != "embree":
+        _, (rows, cols) = buffer_grid(lo[:2], hi[:2], opt.cell_size, BUFFER_MARGIN_CELLS)
+        need = rows * cols * BYTES_PER_CELL / 2**20
+        if need > opt.max_buffer_mb:
+            raise BakerError(
+                f"{scene.name}: a height buffer of {cols} x {rows} cells of "
+                f"{opt.cell_size:g} m would need {need:,.0f} MiB, over horizon.max_buffer_mb = "
+                f"{opt.max_buffer_mb:g}; raise horizon.cell_size, set it to null (the cell "
+                "then grows to fit), or raise horizon.max_buffer_mb")
 
 
 def _texel_density(face_uv_px: np.ndarray, corners: np.ndarray) -> float:

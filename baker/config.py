@@ -5,7 +5,7 @@ for each job of a batch file::
 
     scene:   {up_axis: y, scale: 1.0}
     shading: {method: horizon}
-    atlas:   {texels_per_unit: 2.0, max_page_size: 2048, padding: 2}
+    atlas:   {texels_per_unit: 2.0, max_page_size: 2048, padding: 2, max_memory_mb: 8192}
     horizon: {directions: 16, search: hierarchical, cell_size: null, max_buffer_mb: 512}
     rays:    {samples: 256, max_distance: null, seed: 0}
     sky:     {weighting: cosine, sky_color: [1, 1, 1]}
@@ -79,6 +79,8 @@ class AtlasOptions:
                                                                doc="largest atlas page side, texels"))
     padding: int = field(default=2, metadata=_number(2, 64, integer=True,
                                                      doc="texels between charts"))
+    max_memory_mb: float = field(default=8192.0, metadata=_number(
+        1.0, doc="memory bound of the atlas pages while baking, MiB"))
 
 
 @dataclass(frozen=True)

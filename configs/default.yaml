@@ -9,6 +9,7 @@ atlas:
   texels_per_unit: 2.0  # lightmap texels per metre
   max_page_size: 2048   # largest atlas page side; bigger scenes get more pages
   padding: 2            # texels between charts (>= 2)
+  max_memory_mb: 8192   # bake refused up front if its atlas pages would need more
 horizon:
   directions: 16        # azimuths searched per texel (1..1024)
   search: hierarchical  # hierarchical | brute (identical results; brute is the reference)

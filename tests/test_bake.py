@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from conftest import bake_instances, world_positions
 
 from baker import shapes
 from baker.bake import bake
 from baker.config import config_from_dict
+from baker.errors import BakerError
 
 
 def test_stages_run_in_order_and_report_progress():
@@ -30,11 +32,11 @@ def test_bake_is_reproducible_and_search_modes_agree():
     np.testing.assert_array_equal(a.visibility, brute.visibility)
 
 
-def test_memory_bound_grows_the_cell_and_is_reported():
-    cfg = config_from_dict({"horizon": {"cell_size": 0.01, "max_buffer_mb": 1}})
+def test_memory_bound_grows_an_automatic_cell_and_is_reported():
+    cfg = config_from_dict({"atlas": {"texels_per_unit": 10}, "horizon": {"max_buffer_mb": 1}})
     result = bake(shapes.demo_scene(), cfg)
     info = result.report["paths"]["horizon"]["height_buffer"]
-    assert info["capped_by_memory_bound"] and info["cell_size"] > 0.01
+    assert info["capped_by_memory_bound"] and info["cell_size"] > 1 / 10
     assert info["megabytes"] <= 1.0
     assert result.buffer.nbytes <= 2**20
 
@@ -75,3 +77,16 @@ def test_sky_colour_scales_rgb_only():
     np.testing.assert_allclose(result.pages[t.page, t.y, t.x, :3],
                                result.visibility[:, None] * [0.5, 1.0, 2.0], rtol=1e-6)
     np.testing.assert_array_equal(result.pages[t.page, t.y, t.x, 3], 1.0)
+
+
+def test_bakes_over_a_memory_bound_are_refused_before_any_work():
+    events = []
+    with pytest.raises(BakerError, match=r"height buffer of \d+ x \d+ cells of 0.01 m would "
+                                         r"need .* MiB, over horizon.max_buffer_mb = 1; raise"):
+        bake(shapes.demo_scene(), config_from_dict(
+            {"horizon": {"cell_size": 0.01, "max_buffer_mb": 1}}), progress=events.append)
+    with pytest.raises(BakerError, match=r"atlas would need about .* MiB .* over "
+                                         r"atlas.max_memory_mb = 100; lower atlas.texels_per_unit"):
+        bake(shapes.demo_scene(), config_from_dict(
+            {"atlas": {"texels_per_unit": 100, "max_memory_mb": 100}}), progress=events.append)
+    assert events == []  # not even the unwrap started
