@@ -19,11 +19,11 @@ from typing import Callable
 import numpy as np
 
 from . import __version__
-from .atomic import write_bytes_atomic
 from .config import BakeConfig
 from .dilate import dilate_charts
 from .errors import BakerError
 from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
+from .publish import Publication
 from .horizon import direction_offsets, horizon_elevation, receiver_points, spatial_order
 from .raster import Texels, rasterize_atlas
 from .rays import RayScene, surface_epsilon
@@ -226,10 +226,14 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
     result.report = _report(result, paths, stage.seconds)
     result.report["atlas"]["texels_per_unit_achieved"] = density
     if out_dir is not None:
-        with stage("export"):
-            result.report["files"] = write_outputs(result, out_dir)
-        result.report["seconds"] = dict(stage.seconds)
-        _write_report(result, out_dir)
+        # all files appear at once when the publication commits (baker.publish)
+        with Publication(out_dir, scene.name) as publication:
+            with stage("export"):
+                result.report["files"] = write_outputs(result, publication)
+            result.report["seconds"] = dict(stage.seconds)
+            report = publication.path(result.report["files"]["report"])
+            report.write_text(json.dumps(result.report, indent=2) + "\n")
+            publication.commit()
     return result
 
 
@@ -383,13 +387,11 @@ def output_names(stem: str, pages: int) -> dict[str, object]:
             "glb": f"{stem}.glb", "report": f"{stem}.bake.json"}
 
 
-def write_outputs(result: BakeResult, out_dir: str | Path) -> dict[str, object]:
-    """Write the EXR pages and the glb of a bake; returns the file names written."""
+def write_outputs(result: BakeResult, publication: Publication) -> dict[str, object]:
+    """Write the EXR pages and the glb of a bake into a publication; returns the file names."""
     from .gltf import write_glb
     from .images import encode_png, write_exr
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     names = output_names(result.scene.name, result.atlas.pages)
     cfg = result.config
     header = {"version": __version__, "settings": json.dumps(cfg.to_dict(), sort_keys=True),
@@ -400,13 +402,8 @@ def write_outputs(result: BakeResult, out_dir: str | Path) -> dict[str, object]:
     if result.buffer is not None:
         header["cell_size"] = float(result.buffer.cell_size)
     for page, name in enumerate(names["exr"]):
-        write_exr(out / name, result.pages[page], cfg.output.exr_dtype,
+        write_exr(publication.path(name), result.pages[page], cfg.output.exr_dtype,
                   dict(header, page=page, pages=result.atlas.pages))
     pngs = [encode_png(result.page_visibility[p]) for p in range(result.atlas.pages)]
-    write_glb(out / names["glb"], result.scene, result.atlas, pngs, names["exr"])
+    write_glb(publication.path(names["glb"]), result.scene, result.atlas, pngs, names["exr"])
     return names
-
-
-def _write_report(result: BakeResult, out_dir: str | Path) -> None:
-    path = Path(out_dir) / output_names(result.scene.name, result.atlas.pages)["report"]
-    write_bytes_atomic(path, (json.dumps(result.report, indent=2) + "\n").encode())

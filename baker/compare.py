@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import write_bytes_atomic
 from .bake import BakeResult
 from .errors import BakerError
 from .images import encode_png, write_exr
+from .publish import Publication
 
 
 def error_stats(difference: np.ndarray) -> dict:
@@ -89,24 +89,28 @@ def colour_map(difference: np.ndarray, mask: np.ndarray, limit: float) -> np.nda
 
 
 def write_comparison(a: BakeResult, b: BakeResult, summary: dict, out_dir: str | Path) -> dict:
-    """Write ``<stem>.diff.<page>.exr`` and ``.png`` and ``<stem>.compare.json``; return names."""
-    out = Path(out_dir)
+    """Write ``<stem>.diff.<page>.exr`` and ``.png`` and ``<stem>.compare.json``; return names.
+
+    The files are published together (:mod:`baker.publish`).
+    """
     stem = a.scene.name
     pages = difference_pages(a, b)
     errors = np.abs(pages[..., 0][pages[..., 3] > 0])
     # colour range: the 99th percentile of |b - a|, so a few outliers do not wash it out
     limit = max(float(np.percentile(errors, 99)) if len(errors) else 0.0, 1e-3)
     names = {"exr": [], "png": [], "report": f"{stem}.compare.json"}
-    for page in range(len(pages)):
-        exr, png = f"{stem}.diff.{page}.exr", f"{stem}.diff.{page}.png"
-        write_exr(out / exr, pages[page], "float", {"labels": " - ".join(summary["labels"][::-1]),
-                                                    "page": page})
-        write_bytes_atomic(out / png, encode_png(colour_map(pages[page, ..., 0],
-                                                            pages[page, ..., 3] > 0, limit)))
-        names["exr"].append(exr)
-        names["png"].append(png)
-    summary = dict(summary, colour_limit=limit, files=names)
-    write_bytes_atomic(out / names["report"], (json.dumps(summary, indent=2) + "\n").encode())
+    with Publication(out_dir, f"{stem}.compare") as publication:
+        for page in range(len(pages)):
+            exr, png = f"{stem}.diff.{page}.exr", f"{stem}.diff.{page}.png"
+            write_exr(publication.path(exr), pages[page], "float",
+                      {"labels": " - ".join(summary["labels"][::-1]), "page": page})
+            publication.path(png).write_bytes(encode_png(
+                colour_map(pages[page, ..., 0], pages[page, ..., 3] > 0, limit)))
+            names["exr"].append(exr)
+            names["png"].append(png)
+        summary = dict(summary, colour_limit=limit, files=names)
+        publication.path(names["report"]).write_text(json.dumps(summary, indent=2) + "\n")
+        publication.commit()
     return summary
 
 

@@ -23,8 +23,9 @@ def run(*args, cwd=None, cache=None):
 def test_demo_bake(tmp_path):
     proc = run("bake", "-o", tmp_path / "out", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    names = sorted(p.name for p in (tmp_path / "out").iterdir())
+    names = sorted(p.name for p in (tmp_path / "out").iterdir() if not p.name.startswith("."))
     assert names == ["demo.bake.json", "demo.glb", "demo.lightmap.0.exr"]
+    assert all((tmp_path / "out" / n).is_file() for n in names)  # through baker.publish links
     for stage in ("unwrap", "rasterise", "height buffer", "covered", "search", "dilate", "export"):
         assert stage in proc.stderr
     assert "wrote" in proc.stdout

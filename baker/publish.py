@@ -1,0 +1,80 @@
+"""All-or-nothing output: a bake's files appear together or not at all.
+
+A bake writes its files into a fresh *generation* folder,
+``OUT/.baker/<key>/<generation>/``, that nobody reads.  The names a user sees,
+``OUT/<name>``, are symbolic links through ``OUT/.baker/<key>/current``, itself
+a link to the generation in use.  Publishing a new generation is one atomic
+rename of that ``current`` link, so whenever the process is killed, the folder
+holds either the previous complete result or the new complete result, never a
+mix and never a partial file.  Old generations and links to files the new
+result no longer has are removed after the switch; an unfinished generation
+left by a killed bake is removed by the next one.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import uuid
+from pathlib import Path
+
+STORE = ".baker"
+
+
+class Publication:
+    """One result being written: files go to :attr:`folder`, then :meth:`commit`.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        The folder the user named.
+    key : str
+        Which result in that folder (the scene's stem; a comparison's own key).
+    """
+
+    def __init__(self, out_dir: str | Path, key: str):
+        self.out = Path(out_dir)
+        self.key = key
+        self.store = self.out / STORE / key
+        self.folder = self.store / f"g-{uuid.uuid4().hex[:12]}"
+        self.names: list[str] = []
+
+    def __enter__(self) -> "Publication":
+        self.folder.mkdir(parents=True)
+        return self
+
+    def __exit__(self, kind, value, traceback) -> None:
+        if kind is not None:  # failed or interrupted: the previous result stays as it was
+            shutil.rmtree(self.folder, ignore_errors=True)
+
+    def path(self, name: str) -> Path:
+        """Where to write file ``name`` of this result."""
+        self.names.append(name)
+        return self.folder / name
+
+    def commit(self) -> None:
+        """Make this generation the visible result, atomically."""
+        for name in self.names:
+            # links are stable (they go through `current`); make any that are missing
+            target = os.path.join(STORE, self.key, "current", name)
+            link = self.out / name
+            if not (link.is_symlink() and os.readlink(link) == target):
+                _replace_with_link(link, target)
+        _replace_with_link(self.store / "current", self.folder.name)  # the switch
+        self._clean()
+
+    def _clean(self) -> None:
+        for old in self.store.iterdir():
+            if old.is_dir() and not old.is_symlink() and old != self.folder:
+                shutil.rmtree(old, ignore_errors=True)
+        prefix = os.path.join(STORE, self.key, "current", "")
+        for link in self.out.iterdir():
+            if link.is_symlink() and os.readlink(link).startswith(prefix) and not link.exists():
+                link.unlink()
+
+
+def _replace_with_link(path: Path, target: str) -> None:
+    """Point ``path`` at ``target`` with one rename (never a moment without ``path``)."""
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.link")
+    os.symlink(target, tmp)
+    os.replace(tmp, path)

@@ -1,0 +1,115 @@
+"""Nothing lost: outputs appear all at once, survive kills, and Ctrl-C stops cleanly."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pygltflib
+import pytest
+from test_cli import BAKER
+
+from baker.images import read_exr
+from baker.publish import STORE, Publication
+
+
+def _publish(out, files):
+    with Publication(out, "scene") as pub:
+        for name, text in files.items():
+            pub.path(name).write_text(text)
+        pub.commit()
+
+
+def _visible(out):
+    return {p.name: p.read_text() for p in out.iterdir()
+            if not p.name.startswith(".") and p.exists()}
+
+
+def test_commit_switches_all_files_at_once(tmp_path):
+    _publish(tmp_path, {"a.txt": "1", "b.txt": "1", "c.txt": "1"})
+    assert _visible(tmp_path) == {"a.txt": "1", "b.txt": "1", "c.txt": "1"}
+    _publish(tmp_path, {"a.txt": "2", "b.txt": "2"})  # one file fewer this time
+    assert _visible(tmp_path) == {"a.txt": "2", "b.txt": "2"}
+    assert not (tmp_path / "c.txt").is_symlink()  # the stale link is gone
+    generations = [p for p in (tmp_path / STORE / "scene").iterdir() if not p.is_symlink()]
+    assert len(generations) == 1  # the old generation is gone too
+
+
+def test_a_failure_before_commit_keeps_the_previous_result(tmp_path):
+    _publish(tmp_path, {"a.txt": "good"})
+    with pytest.raises(RuntimeError):
+        with Publication(tmp_path, "scene") as pub:
+            pub.path("a.txt").write_text("half")
+            pub.path("new.txt").write_text("half")
+            raise RuntimeError("disk full")
+    assert _visible(tmp_path) == {"a.txt": "good"}
+    assert len(list((tmp_path / STORE / "scene").iterdir())) == 2  # current + generation
+
+
+def test_a_killed_generation_is_cleaned_by_the_next_bake(tmp_path):
+    _publish(tmp_path, {"a.txt": "1"})
+    orphan = tmp_path / STORE / "scene" / "g-orphan"
+    orphan.mkdir()
+    (orphan / "a.txt").write_text("partial")
+    _publish(tmp_path, {"a.txt": "2"})
+    assert not orphan.exists() and _visible(tmp_path) == {"a.txt": "2"}
+
+
+def _check_complete(out: Path) -> int:
+    """The folder holds one complete demo result; returns its direction count."""
+    report = json.loads((out / "demo.bake.json").read_text())
+    directions = report["settings"]["horizon"]["directions"]
+    for name in report["files"]["exr"]:
+        _, attributes = read_exr(out / name)
+        assert attributes["directions"] == directions  # the same generation as the report
+    gltf = pygltflib.GLTF2().load(str(out / report["files"]["glb"]))
+    assert [m.extras["lightmap_exr"] for m in gltf.materials] == report["files"]["exr"]
+    visible = {p.name for p in out.iterdir() if not p.name.startswith(".")}
+    assert visible == {*report["files"]["exr"], report["files"]["glb"], "demo.bake.json"}
+    return directions
+
+
+def test_killing_a_bake_at_random_moments_never_leaves_a_mix(tmp_path):
+    out = tmp_path / "out"
+    env = dict(os.environ, BAKER_CACHE_DIR=str(tmp_path / "cache"))
+    cmd = [str(BAKER), "bake", "-o", str(out), "-q"]
+    start = time.perf_counter()
+    subprocess.run([*cmd, "--set", "directions=4"], check=True, env=env)
+    duration = time.perf_counter() - start
+    assert _check_complete(out) == 4
+    rng = random.Random(7)
+    seen = set()
+    for attempt in range(10):
+        directions = 8 if attempt % 2 == 0 else 12
+        proc = subprocess.Popen([*cmd, "--set", f"directions={directions}"], env=env)
+        time.sleep(rng.uniform(0.3, 1.2) * duration)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        seen.add(_check_complete(out))
+    assert len(seen) >= 2  # the kills landed both before and after some commits
+
+
+def test_ctrl_c_stops_promptly_with_exit_130_and_keeps_the_old_result(tmp_path, delft_path):
+    out = tmp_path / "out"
+    env = dict(os.environ, BAKER_CACHE_DIR=str(tmp_path / "cache"))
+    subprocess.run([str(BAKER), "bake", "-o", str(out), "-q", "--set", "directions=4"],
+                   check=True, env=env)
+    # a long bake of the real scene, interrupted in the middle
+    proc = subprocess.Popen([str(BAKER), "bake", str(delft_path), "-o", str(out), "--set",
+                             "method=embree", "--set", "samples=512"], env=env,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)
+    sent = time.perf_counter()
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert time.perf_counter() - sent < 5.0
+    assert stderr.strip().splitlines()[-1].startswith("baker: interrupted")
+    assert "Traceback" not in stderr
+    assert _check_complete(out) == 4  # the demo result from before, untouched
+    assert not (out / "delft.glb").exists()
