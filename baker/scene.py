@@ -129,6 +129,11 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
                          f"use one of {', '.join(SCENE_SUFFIXES)}")
     try:
         loaded = trimesh.load(str(path), force="scene", process=False)
+    except ImportError:
+        # trimesh reaches for an optional text-encoding detector when a text format
+        # (OBJ, ASCII PLY) will not decode: the file is binary junk or corrupt
+        raise SceneError(f"{path}: cannot read scene (not valid {path.suffix[1:].upper()} "
+                         "text: the file is corrupt or not that format)") from None
     except Exception as exc:  # trimesh raises many types for corrupt files
         raise SceneError(f"{path}: cannot read scene ({type(exc).__name__}: {exc})") from None
 

@@ -120,12 +120,13 @@ def _prepare(args, config: BakeConfig):
         scene = demo_scene()
     else:
         scene = load_scene(args.scene, config.scene.up_axis, config.scene.scale)
+    # checked, not created: the folder appears only when a result is published
     out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise BakerError(f"{out}: cannot create the output folder ({exc.strerror})") from None
-    if not os.access(out, os.W_OK | os.X_OK):
+    existing = next(p for p in (out, *out.absolute().parents) if p.exists())
+    if not existing.is_dir():
+        raise BakerError(f"{out}: cannot create the output folder ({existing} is a file); "
+                         "choose another with -o")
+    if not os.access(existing, os.W_OK | os.X_OK):
         raise BakerError(f"{out}: the output folder is not writable; choose another with -o")
     cache = None if args.no_cache else Path(
         os.environ.get("BAKER_CACHE_DIR") or Path.home() / ".cache" / "baker")

@@ -57,19 +57,55 @@ def _bad(tmp_path, content=None, name="job.yaml"):
     return path
 
 
-@pytest.mark.parametrize("make_args,message", [
+def _truncated(t):
+    path = t / "truncated.glb"
+    path.write_bytes((DATA / "delft.glb").read_bytes()[:300_000])
+    return path
+
+
+def _binary(t, name):
+    path = t / name
+    path.write_bytes(bytes(range(256)) * 8)
+    return path
+
+
+#: bad input -> the one-line message it must give (every case: exit 2, nothing written)
+BAD_INPUT = [
     (lambda t: ["bake", t / "missing.glb"], "missing.glb: no such file"),
-    (lambda t: ["bake", _bad(t, "x", "scene.fbx")], "unsupported scene format '.fbx'"),
     (lambda t: ["bake", _bad(t, "", "empty.glb")], "empty.glb: cannot read scene"),
-    (lambda t: ["bake", "--config", _bad(t, "horizon:\n  directons: 8\n")],
-     "unknown key 'horizon.directons' (did you mean 'directions'?)"),
+    (lambda t: ["bake", _truncated(t)], "truncated.glb: cannot read scene"),
+    (lambda t: ["bake", _bad(t, "glTF garbage", "corrupt.glb")], "corrupt.glb: cannot read scene"),
+    (lambda t: ["bake", _binary(t, "corrupt.obj")],
+     "corrupt.obj: cannot read scene (not valid OBJ text"),
+    (lambda t: ["bake", _bad(t, "ply\nformat ascii 1.0\nelement vertex 3\n", "cut.ply")],
+     "cut.ply: cannot read scene"),
+    (lambda t: ["bake", _bad(t, "v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "nan.obj")],
+     "has non-finite vertex coordinates"),
+    (lambda t: ["bake", _bad(t, "v 0 0 0\n", "points.obj")], "the scene has no triangles"),
+    (lambda t: ["bake", _bad(t, "x", "scene.fbx")], "unsupported scene format '.fbx'"),
+    (lambda t: ["bake", "--config", _bad(t, "horizon:\n  directions: 8\n   search: brute\n")],
+     "YAML syntax error at line 3, column 10"),
     (lambda t: ["bake", "--config", _bad(t, "horizon: [1,\n  directions: 8\n")],
      "YAML syntax error at line"),
     (lambda t: ["bake", "--config", t / "nope.yaml"], "nope.yaml: cannot read config"),
+    (lambda t: ["bake", "--config", _bad(t, "horizon:\n  directons: 8\n")],
+     "unknown key 'horizon.directons' (did you mean 'directions'?)"),
+    (lambda t: ["bake", "--config", _bad(t, "horizn:\n  directions: 8\n")],
+     "unknown section 'horizn' (did you mean 'horizon'?)"),
+    (lambda t: ["bake", "--set", "direction=8"], "unknown key 'direction' (did you mean"),
+    (lambda t: ["bake", "--config", _bad(t, "horizon:\n  directions: many\n")],
+     "horizon.directions = 'many' is invalid; expected an integer >= 1 and <= 1024"),
     (lambda t: ["bake", "--set", "directions=0"], "horizon.directions = 0 is invalid"),
+    (lambda t: ["bake", "--set", "scale=-2"], "scene.scale = -2 is invalid; expected a number > 0"),
+    (lambda t: ["bake", "--set", "sky_color=[1,2]"], "three non-negative numbers"),
     (lambda t: ["bake", "--set", "weighting"], "expected KEY=VALUE"),
     (lambda t: ["bake", "--set", "search=fastest"], "one of hierarchical, brute"),
-])
+    (lambda t: ["bake", "--set", "cell_size=0.001", "--set", "max_buffer_mb=1"],
+     "over horizon.max_buffer_mb = 1"),
+]
+
+
+@pytest.mark.parametrize("make_args,message", BAD_INPUT)
 def test_bad_input_is_one_line_nonzero_and_writes_nothing(tmp_path, make_args, message):
     out = tmp_path / "out"
     proc = run(*make_args(tmp_path), "-o", out, cwd=tmp_path)
