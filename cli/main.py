@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 import yaml
@@ -21,6 +22,7 @@ from baker.config import BakeConfig, apply_overrides, config_from_dict
 from baker.errors import BakerError, ConfigError
 
 EXIT_USAGE = 2
+EXIT_IO = 1
 EXIT_INTERRUPTED = 130
 
 
@@ -126,8 +128,11 @@ def _prepare(args, config: BakeConfig):
     if not existing.is_dir():
         raise BakerError(f"{out}: cannot create the output folder ({existing} is a file); "
                          "choose another with -o")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise BakerError(f"{out}: the output folder is not writable; choose another with -o")
+    try:  # a real probe: permission bits say nothing to root or on a read-only mount
+        tempfile.TemporaryDirectory(dir=existing, prefix=".baker-probe-").cleanup()
+    except OSError:
+        raise BakerError(f"{out}: the output folder is not writable; choose another "
+                         "with -o") from None
     cache = None if args.no_cache else Path(
         os.environ.get("BAKER_CACHE_DIR") or Path.home() / ".cache" / "baker")
     return scene, out, cache
@@ -207,6 +212,11 @@ def main(argv: list[str] | None = None) -> int:
     except BakerError as exc:
         print(f"baker: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as exc:  # the disk or the system failed us mid-bake (full, gone, ...)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"baker: error: {where}{exc.strerror or exc}; the previous result, if any, is "
+              "untouched", file=sys.stderr)
+        return EXIT_IO
     except KeyboardInterrupt:
         print("baker: interrupted; outputs already in place were left untouched",
               file=sys.stderr)

@@ -117,6 +117,30 @@ def test_bad_input_is_one_line_nonzero_and_writes_nothing(tmp_path, make_args, m
     assert not out.exists()
 
 
+def test_output_folder_that_is_not_writable(tmp_path):
+    """/proc takes no new folders, even from root (permission bits would not stop root)."""
+    proc = run("bake", "-o", "/proc/baker-out", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == ("baker: error: /proc/baker-out: the output folder is not "
+                                   "writable; choose another with -o")
+
+
+def test_meshes_without_faces_are_skipped_and_reported(tmp_path):
+    import trimesh
+
+    scene = trimesh.Scene()
+    scene.add_geometry(trimesh.creation.box(extents=(4, 4, 4)), node_name="box",
+                       geom_name="box")
+    scene.add_geometry(trimesh.PointCloud([[0, 0, 0], [1, 1, 1]]), node_name="points",
+                       geom_name="points")
+    path = tmp_path / "mixed.glb"
+    scene.export(path)
+    proc = run("bake", path, "-o", tmp_path / "out", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads((tmp_path / "out" / "mixed.bake.json").read_text())
+    assert report["skipped_meshes"] == ["points"] and list(report["meshes"]) == ["box"]
+
+
 def test_output_folder_that_is_a_file(tmp_path):
     blocker = tmp_path / "out"
     blocker.write_text("not a folder")
