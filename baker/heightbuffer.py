@@ -57,18 +57,23 @@ class HeightBuffer:
         return values, offsets, widths, heights
 
 
-#: the grid is shifted by this fraction of a cell so that walls on round
-#: coordinates (the rule in modelled scenes) do not lie on cell boundaries, where
-#: the conservative rasteriser would mark the cells on both sides
-GRID_PHASE = 0.3819660112501051  # 2 - golden ratio: far from simple fractions
-
-
 def buffer_grid(xy_min: np.ndarray, xy_max: np.ndarray, cell_size: float,
                 margin_cells: int) -> tuple[np.ndarray, tuple[int, int]]:
-    """Origin and (rows, columns) of a grid covering a box plus a margin of cells."""
-    origin = np.asarray(xy_min, np.float64) - (margin_cells + GRID_PHASE) * cell_size
-    extent = np.asarray(xy_max, np.float64) - origin + margin_cells * cell_size
-    columns, rows = np.maximum(1, np.ceil(extent / cell_size).astype(np.int64))
+    """Origin and (rows, columns) of a grid covering a box plus a margin of cells.
+
+    The grid is symmetric about the box's centre, which is a cell *centre*:
+    cell boundaries lie at centre + (k + 1/2) cells.  So a quarter turn of the
+    scene about the up axis maps the grid onto itself (the bake's frame is
+    centred on the same box), and walls on round coordinates relative to a
+    round centre, the rule in modelled scenes, fall mid-cell rather than on a
+    boundary, where the conservative rasteriser would mark the cells on both
+    sides.
+    """
+    lo, hi = np.asarray(xy_min, np.float64), np.asarray(xy_max, np.float64)
+    centre = (lo + hi) / 2
+    half_cells = np.ceil((hi - lo) / 2 / cell_size - 0.5).astype(np.int64) + margin_cells
+    origin = centre - (half_cells + 0.5) * cell_size
+    columns, rows = 2 * half_cells + 1
     return origin, (int(rows), int(columns))
 
 

@@ -52,9 +52,11 @@ def test_cell_bounds_a_sloped_triangle_from_above():
     np.testing.assert_allclose(h[rows, cols], np.minimum(x_far / 2, 5.0), atol=1e-5)
 
 
-def test_grid_covers_the_box_with_margin():
+def test_grid_covers_the_box_with_margin_and_is_centred():
     origin, (rows, cols) = buffer_grid(np.array([-3.0, 2.0]), np.array([5.0, 4.0]), 0.5, 4)
-    assert origin[0] < -3 - 4 * 0.5 + 1e-12 and origin[1] < 2 - 2.0 + 1e-12
+    assert origin[0] <= -3 - 4 * 0.5 and origin[1] <= 2 - 4 * 0.5
     assert origin[0] + cols * 0.5 >= 5 + 2.0 and origin[1] + rows * 0.5 >= 4 + 2.0
-    phase = (origin[0] / 0.5) % 1.0
-    assert 0.01 < phase < 0.99  # cell boundaries off round coordinates
+    # the box's centre (1, 3) is a cell centre: boundaries at half cells from it
+    np.testing.assert_allclose(origin + np.array([cols, rows]) * 0.5 / 2, [1.0, 3.0])
+    assert rows % 2 == 1 and cols % 2 == 1
+    assert ((1.0 - origin[0]) / 0.5) % 1.0 == 0.5
