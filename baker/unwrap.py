@@ -98,6 +98,11 @@ def unwrap(meshes: list[tuple[np.ndarray, np.ndarray]], texels_per_unit: float,
     return atlas
 
 
+#: tries of a crashing unwrap: xatlas's worker threads crash now and then on inputs it
+#: unwraps fine the next time; a deterministic crash (big smooth meshes) crashes twice
+CRASH_ATTEMPTS = 2
+
+
 def _run_in_child(arrays, options):
     """Run :func:`_run_xatlas` in a fresh interpreter; a crash becomes an UnwrapError.
 
@@ -109,8 +114,11 @@ def _run_in_child(arrays, options):
         np.savez(inputs, options=np.asarray(options, np.float64), count=len(arrays),
                  **{f"v{i}": v for i, (v, _) in enumerate(arrays)},
                  **{f"f{i}": f for i, (_, f) in enumerate(arrays)})
-        proc = subprocess.run([sys.executable, "-m", "baker.unwrap", str(inputs), str(outputs)],
-                              capture_output=True, text=True)
+        command = [sys.executable, "-m", "baker.unwrap", str(inputs), str(outputs)]
+        for _ in range(CRASH_ATTEMPTS):
+            proc = subprocess.run(command, capture_output=True, text=True)
+            if proc.returncode >= 0:
+                break
         if proc.returncode < 0:
             raise UnwrapError(f"xatlas crashed ({signal.Signals(-proc.returncode).name}) while "
                               "unwrapping the lightmap UVs, a known upstream bug on large smooth "

@@ -138,6 +138,16 @@ def _prepare(args, config: BakeConfig):
     return scene, out, cache
 
 
+def _note_covered(report: dict, config: BakeConfig) -> None:
+    """Say so when many texels lie where the horizon method is blind."""
+    texels = report["texels"]
+    share = texels["covered"] / max(1, texels["baked"])
+    if config.shading.method == "horizon" and share > 0.05:
+        print(f"baker: note: {share:.0%} of the texels have geometry straight above them "
+              "(eaves, arches, trees, undersides), where the height buffer cannot see the "
+              "sky; --set method=hybrid ray-traces just those", file=sys.stderr)
+
+
 def _warn_about_density(report: dict, config: BakeConfig) -> None:
     achieved = report["atlas"]["texels_per_unit_achieved"]
     if achieved < 0.95 * config.atlas.texels_per_unit:
@@ -156,6 +166,7 @@ def _bake(args) -> int:
     result = bake(scene, config, out_dir=out, cache_dir=cache, progress=progress)
     report = result.report
     _warn_about_density(report, config)
+    _note_covered(report, config)
     if not args.quiet:
         vis = report["visibility"]
         print(f"baked {report['texels']['baked']} texels on {report['atlas']['pages']} page(s) "

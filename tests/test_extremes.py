@@ -64,18 +64,22 @@ def test_scale_with_matching_texel_density(demo, scale):
 
 
 def test_rotation_about_up(demo):
-    """A quarter turn maps the direction set (16 azimuths) onto itself and the texel
-    layout is unchanged; only the height buffer's grid falls differently on the
-    geometry, an error of the order of the wall-adjacent cell error."""
+    """A quarter turn maps the direction set (16 azimuths), the texel layout (the
+    unwrap ignores node rotations) and the height buffer's grid (symmetric about
+    the scene's centre) onto themselves: the same values to rounding."""
     turn = np.array([[0, -1, 0, 0], [1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
     reference = _bake(demo)
     turned = _bake(demo.transformed(turn))
     np.testing.assert_array_equal(turned.texels.x, reference.texels.x)
     np.testing.assert_allclose(turned.texels.position[:, :2] @ turn[:2, :2],
                                reference.texels.position[:, :2], atol=1e-9)
-    d = np.abs(turned.visibility - reference.visibility)
-    assert d.mean() < 0.005 and np.percentile(d, 99) < 0.08
-    assert abs(turned.visibility.mean() - reference.visibility.mean()) < 0.002
+    np.testing.assert_allclose(turned.visibility, reference.visibility, rtol=0, atol=1e-12)
+    # rays: each texel's directions are drawn about its own normal, so a turn draws
+    # other directions: equal in distribution, not bit for bit
+    rays = _bake(demo, method="embree", samples=64)
+    rays_turned = _bake(demo.transformed(turn), method="embree", samples=64)
+    d = rays_turned.visibility - rays.visibility
+    assert np.abs(d).mean() < 0.01 and abs(d.mean()) < 0.001
 
 
 def test_single_triangle():

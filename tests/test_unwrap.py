@@ -56,3 +56,14 @@ def test_crash_in_the_child_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setattr(unwrap_module.sys, "executable", str(crasher))
     with pytest.raises(UnwrapError, match="xatlas crashed \\(SIGSEGV\\)"):
         unwrap(_boxes(1), 8, 2048, 2)
+
+
+def test_a_one_off_crash_is_retried(tmp_path, monkeypatch):
+    marker = tmp_path / "crashed-once"
+    flaky = tmp_path / "flaky.sh"
+    flaky.write_text(f'#!/bin/sh\nif [ ! -e "{marker}" ]; then touch "{marker}"; kill -SEGV $$; fi\n'
+                     f'exec "{unwrap_module.sys.executable}" "$@"\n')
+    flaky.chmod(0o755)
+    monkeypatch.setattr(unwrap_module.sys, "executable", str(flaky))
+    atlas = unwrap(_boxes(1), 8, 2048, 2)
+    assert marker.exists() and atlas.pages == 1
