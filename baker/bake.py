@@ -1,6 +1,8 @@
 """The bake: a visible sequence of named, timed stages.
 
-    unwrap -> rasterise -> height buffer -> covered -> search + integrate -> dilate -> export
+    unwrap -> rasterise -> covered -> height buffer -> search   -> dilate -> export
+                                      (horizon, hybrid)
+                                   -> rays (embree; hybrid: covered texels only)
 
 :func:`bake` is a plain function of a :class:`~baker.scene.Scene` and a
 :class:`~baker.config.BakeConfig`: no global state, no printing.  Progress
@@ -150,12 +152,12 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
                        atlas_opt.padding, cache_dir=cache_dir)
 
     with stage("rasterise"):
-        corners, corner_normals, face_page, face_chart, face_instance = _atlas_faces(
-            scene, world, atlas, centre)
+        corners, face_cross, corner_normals, face_page, face_chart, face_instance = \
+            _atlas_faces(scene, world, atlas, centre)
         face_uv = np.concatenate([uv.uv[uv.faces] for uv in atlas.meshes])
         texels = rasterize_atlas(face_uv, face_page, corners, corner_normals, atlas.pages,
                                  atlas.width, atlas.height)
-        density = _texel_density(face_uv * [atlas.width, atlas.height], corners)
+        density = _texel_density(face_uv * [atlas.width, atlas.height], face_cross)
         if len(texels) == 0:
             raise BakerError(f"{scene.name}: no lightmap texel is covered by geometry; "
                              "raise atlas.texels_per_unit")
@@ -189,9 +191,8 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
     if traced.any():
         with stage("rays") as advance:
             rays_opt = config.rays
-            e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
             found = ray_sky_visibility(
-                ray_scene, np.cross(e1, e2), texels.position[traced], texels.normal[traced],
+                ray_scene, face_cross, texels.position[traced], texels.normal[traced],
                 texel_ids[traced], rays_opt.samples, sky_opt.weighting, rays_opt.max_distance,
                 rays_opt.seed, epsilon, progress=advance)
             visibility[traced] = found.visibility
@@ -202,22 +203,11 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
                          "rays_per_second": found.rays / stage.seconds["rays"]}
 
     with stage("dilate"):
-        shape = (atlas.pages, atlas.height, atlas.width)
-        colour = np.asarray(sky_opt.sky_color, np.float32)
-        values = np.zeros(shape + (4,), np.float32)
-        values[texels.page, texels.y, texels.x, :3] = visibility[:, None] * colour
-        values[texels.page, texels.y, texels.x, 3] = visibility
-        chart = np.full(shape, -1, np.int64)
-        chart[texels.page, texels.y, texels.x] = face_chart[texels.face]
-        holes = np.zeros(shape, bool)
-        holes[texels.page[inside], texels.y[inside], texels.x[inside]] = True
-        values, _ = dilate_charts(values, chart, atlas_opt.padding, holes=holes)
+        pages, page_visibility = _dilated_pages(texels, visibility, inside,
+                                                face_chart[texels.face], atlas, config)
         # texels inside geometry take the value dilation gave them
-        visibility[inside] = values[texels.page[inside], texels.y[inside], texels.x[inside], 3]
-        pages = values.copy()
-        pages[..., 3] = 0.0
-        pages[texels.page, texels.y, texels.x, 3] = 1.0
-        page_visibility = values[..., 3]
+        visibility[inside] = page_visibility[texels.page[inside], texels.y[inside],
+                                             texels.x[inside]]
 
     result = BakeResult(scene=scene, config=config, atlas=atlas, texels=texels, centre=centre,
                         buffer=buffer, visibility=visibility, covered=covered, inside=inside,
@@ -259,6 +249,29 @@ def _search(buffer: HeightBuffer, texels: Texels, texel_ids: np.ndarray, selecte
     return visibility
 
 
+def _dilated_pages(texels: Texels, visibility: np.ndarray, inside: np.ndarray,
+                   chart: np.ndarray, atlas: Atlas, config: BakeConfig):
+    """Atlas pages of the texel values, dilated into the padding and over ``inside`` texels.
+
+    Returns (P, H, W, 4) RGBA pages (RGB = visibility x sky colour, A = coverage)
+    and the (P, H, W) dilated visibility.
+    """
+    shape = (atlas.pages, atlas.height, atlas.width)
+    where = (texels.page, texels.y, texels.x)
+    values = np.zeros(shape + (4,), np.float32)
+    values[where + (slice(0, 3),)] = visibility[:, None] * np.asarray(config.sky.sky_color)
+    values[where + (3,)] = visibility  # dilated alongside, for the PNG and inside texels
+    charts = np.full(shape, -1, np.int64)
+    charts[where] = chart
+    holes = np.zeros(shape, bool)
+    holes[texels.page[inside], texels.y[inside], texels.x[inside]] = True
+    values, _ = dilate_charts(values, charts, config.atlas.padding, holes=holes)
+    page_visibility = values[..., 3].copy()
+    values[..., 3] = 0.0
+    values[where + (3,)] = 1.0
+    return values, page_visibility
+
+
 def _unwrap_frame(inst) -> np.ndarray:
     """(V, 3) mesh-local vertices stretched as the node stretches them, unrotated, metres.
 
@@ -270,21 +283,25 @@ def _unwrap_frame(inst) -> np.ndarray:
 
 
 def _atlas_faces(scene: Scene, world: list[np.ndarray], atlas: Atlas, centre: np.ndarray):
-    """Per-face arrays over all instances in the atlas's vertex layout."""
+    """Per-face arrays over all instances in the atlas's vertex layout.
+
+    Returns corners (F, 3, 3) relative to ``centre``, their cross products
+    (F, 3) (twice the area along the geometric normal), corner normals
+    (F, 3, 3) to interpolate, and the page, chart and instance of each face.
+    """
     corners, normals, pages, charts, owner = [], [], [], [], []
     for index, (inst, verts, uv) in enumerate(zip(scene.instances, world, atlas.meshes)):
-        tri = (verts[uv.source_vertex] - centre)[uv.faces]
-        corners.append(tri)
+        corners.append((verts[uv.source_vertex] - centre)[uv.faces])
         vertex_normals = inst.world_normals()
-        if vertex_normals is None:  # flat shading: the face normal at every corner
-            face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-            normals.append(np.repeat(face_n[:, None], 3, axis=1))
-        else:
-            normals.append(vertex_normals[uv.source_vertex][uv.faces])
+        # without normals of its own a mesh is shaded flat (zeros: the face normal)
+        normals.append(np.zeros((len(uv.faces), 3, 3)) if vertex_normals is None
+                       else vertex_normals[uv.source_vertex][uv.faces])
         pages.append(uv.page[uv.faces[:, 0]])
         charts.append(uv.chart[uv.faces[:, 0]])
         owner.append(np.full(len(uv.faces), index))
-    return (np.concatenate(corners), np.concatenate(normals), np.concatenate(pages),
+    corners = np.concatenate(corners)
+    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    return (corners, cross, np.concatenate(normals), np.concatenate(pages),
             np.concatenate(charts), np.concatenate(owner))
 
 
@@ -320,12 +337,11 @@ def _check_memory(scene: Scene, world: list[np.ndarray], lo: np.ndarray, hi: np.
                 "then grows to fit), or raise horizon.max_buffer_mb")
 
 
-def _texel_density(face_uv_px: np.ndarray, corners: np.ndarray) -> float:
+def _texel_density(face_uv_px: np.ndarray, face_cross: np.ndarray) -> float:
     """Texels per metre the atlas achieved: xatlas shrinks charts that overflow a page."""
     u1, u2 = face_uv_px[:, 1] - face_uv_px[:, 0], face_uv_px[:, 2] - face_uv_px[:, 0]
     texel_area = np.abs(u1[:, 0] * u2[:, 1] - u1[:, 1] * u2[:, 0]).sum()
-    world_area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0],
-                                         corners[:, 2] - corners[:, 0]), axis=1).sum()
+    world_area = np.linalg.norm(face_cross, axis=1).sum()
     return float(np.sqrt(texel_area / world_area)) if world_area > 0 else 0.0
 
 
