@@ -14,26 +14,18 @@ plane twice its extent.  Every kernel is compiled before timing.
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 from pathlib import Path
 
-from baker import shapes
-from baker.bake import bake
-from baker.compare import compare_bakes
-from baker.config import apply_overrides, config_from_dict
-from baker.scene import Scene, load_scene
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
+from conftest import DATA, village_scene  # noqa: E402
 
-
-def village_scene() -> Scene:
-    instances = [inst for path in sorted((DATA / "village").glob("*.glb"))
-                 for inst in load_scene(path).instances]
-    lo, hi = Scene(instances).bounds()
-    centre, size = (lo + hi) / 2, 2 * (hi - lo)[:2].max()
-    ground = shapes.plane("ground", size, size, center=(centre[0], centre[1], lo[2]))
-    return Scene(instances=instances + [ground], name="village")
-
+from baker.bake import bake  # noqa: E402
+from baker.compare import compare_bakes  # noqa: E402
+from baker.config import apply_overrides, config_from_dict  # noqa: E402
+from baker.scene import load_scene  # noqa: E402
 
 SCENES = {"delft": lambda: load_scene(DATA / "delft.glb"), "village": village_scene}
 

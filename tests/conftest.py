@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from baker import shapes
 from baker.bake import bake
 from baker.config import apply_overrides, config_from_dict
-from baker.scene import Scene
+from baker.scene import Scene, load_scene
 
 DATA = Path(__file__).parent / "data"
 
@@ -28,3 +29,13 @@ def world_positions(result) -> np.ndarray:
 @pytest.fixture(scope="session")
 def delft_path() -> Path:
     return DATA / "delft.glb"
+
+
+def village_scene() -> Scene:
+    """The four houses with eaves and the tree, on a ground plane twice the village's extent."""
+    instances = [inst for path in sorted((DATA / "village").glob("*.glb"))
+                 for inst in load_scene(path).instances]
+    lo, hi = Scene(instances).bounds()
+    centre, size = (lo + hi) / 2, 2 * (hi - lo)[:2].max()
+    ground = shapes.plane("ground", size, size, center=(centre[0], centre[1], lo[2]))
+    return Scene(instances=instances + [ground], name="village")

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import DATA
+from conftest import DATA, village_scene
 from test_cli import run
 
 from baker import shapes
@@ -14,18 +14,12 @@ from baker.bake import bake
 from baker.compare import compare_bakes, format_table
 from baker.config import apply_overrides, config_from_dict
 from baker.images import read_exr
-from baker.scene import Scene, load_scene
+from baker.scene import Scene
 
 
 @pytest.fixture(scope="module")
 def village() -> Scene:
-    """The four houses and the tree, on a ground plane twice the village's extent."""
-    instances = [inst for path in sorted((DATA / "village").glob("*.glb"))
-                 for inst in load_scene(path).instances]
-    lo, hi = Scene(instances).bounds()
-    centre, size = (lo + hi) / 2, 2 * (hi - lo)[:2].max()
-    ground = shapes.plane("ground", size, size, center=(centre[0], centre[1], lo[2]))
-    return Scene(instances=instances + [ground], name="village")
+    return village_scene()
 
 
 def _bake(scene, **settings):
