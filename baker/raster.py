@@ -1,8 +1,8 @@
 """Texels to world: conservative UV-space rasterisation of the lightmap atlas.
 
-Every texel whose square shares area with a triangle gets a sample: the texel centre
-when the centre is inside the triangle, else the triangle point nearest to the
-centre; samples on an edge are moved a hair inside (``EDGE_INSET``).  Where several triangles claim a texel, the nearest sample wins
+Every texel whose square shares area with a triangle gets a sample: the texel
+centre when the centre is inside the triangle, else the triangle point nearest
+to the centre; samples on an edge are moved a hair inside (``EDGE_INSET``).  Where several triangles claim a texel, the nearest sample wins
 (centre-inside samples have distance 0; ties go to the first triangle).
 """
 

@@ -31,12 +31,14 @@ def hash_uniform(keys: np.ndarray, stream: int = 0) -> np.ndarray:
 
 
 def hammersley(n: int) -> np.ndarray:
-    """(n, 2) Hammersley points in [0, 1)^2: stratified in both coordinates."""
+    """(n, 2) Hammersley points in [0, 1)^2: stratified in both coordinates.
+
+    The second coordinate is the base-2 radical inverse of the index (its 32
+    bits reversed), the first the index itself, centred in its stratum.
+    """
     i = np.arange(n, dtype=np.uint64)
-    bits = i.copy()
-    bits = ((bits << np.uint64(16)) | (bits >> np.uint64(16))) & np.uint64(0xFFFFFFFF)
-    bits = ((bits & np.uint64(0x55555555)) << np.uint64(1)) | ((bits & np.uint64(0xAAAAAAAA)) >> np.uint64(1))
-    bits = ((bits & np.uint64(0x33333333)) << np.uint64(2)) | ((bits & np.uint64(0xCCCCCCCC)) >> np.uint64(2))
-    bits = ((bits & np.uint64(0x0F0F0F0F)) << np.uint64(4)) | ((bits & np.uint64(0xF0F0F0F0)) >> np.uint64(4))
-    bits = ((bits & np.uint64(0x00FF00FF)) << np.uint64(8)) | ((bits & np.uint64(0xFF00FF00)) >> np.uint64(8))
+    bits = ((i << np.uint64(16)) | (i >> np.uint64(16))) & np.uint64(0xFFFFFFFF)
+    for shift, mask in ((1, 0x55555555), (2, 0x33333333), (4, 0x0F0F0F0F), (8, 0x00FF00FF)):
+        s, m = np.uint64(shift), np.uint64(mask)
+        bits = ((bits & m) << s) | ((bits >> s) & m)  # swap neighbouring groups of bits
     return np.column_stack([(i.astype(np.float64) + 0.5) / n, bits.astype(np.float64) / 2.0**32])

@@ -44,20 +44,22 @@ def main() -> None:
     demo = shapes.demo_scene()
     turn = np.array([[0, -1, 0, 0], [1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
     print(f"\n{'invariance (demo scene)':<44} {'max|d|':>10} {'mean|d|':>10} {'<1e-6':>8}")
-    for method in ("horizon", "embree"):
-        def run(scene, **settings):
-            settings = dict(settings, method=method, samples=64)
-            return bake(scene, config_from_dict(apply_overrides({}, settings))).visibility
+    def run(scene, **settings):
+        return bake(scene, config_from_dict(apply_overrides({}, settings))).visibility
 
-        reference = run(demo)
+    for method in ("horizon", "embree"):
+        reference = run(demo, method=method, samples=64)
         for offset in (1e5, 1e6, 1e7):
             m = np.eye(4)
             m[:3, 3] = (offset, -0.7 * offset, 0.01 * offset)
-            _row(f"{method} moved by {offset:.0e} m", run(demo.transformed(m)) - reference)
+            moved = run(demo.transformed(m), method=method, samples=64)
+            _row(f"{method} moved by {offset:.0e} m", moved - reference)
         for scale in (1e-3, 1e3):
-            scaled = demo.transformed(np.diag([scale, scale, scale, 1.0]))
-            _row(f"{method} scaled by {scale:g}", run(scaled, texels_per_unit=2 / scale) - reference)
-        _row(f"{method} turned 90 degrees", run(demo.transformed(turn)) - reference)
+            scaled = run(demo.transformed(np.diag([scale, scale, scale, 1.0])), method=method,
+                         samples=64, texels_per_unit=2 / scale)
+            _row(f"{method} scaled by {scale:g}", scaled - reference)
+        turned = run(demo.transformed(turn), method=method, samples=64)
+        _row(f"{method} turned 90 degrees", turned - reference)
 
 
 if __name__ == "__main__":

@@ -42,10 +42,12 @@ def _parser() -> argparse.ArgumentParser:
                              help="override a setting, e.g. --set directions=64 (repeatable)")
         command.add_argument("--no-cache", action="store_true", help="do not reuse cached unwraps")
         command.add_argument("-q", "--quiet", action="store_true", help="print only errors")
-    compare.add_argument("--against-config", help="YAML file of the second bake (default: the "
-                                                  "first bake's settings with method embree)")
+    compare.add_argument("--against-config", help="YAML file of the second bake instead of "
+                                                  "--config (--set still applies to both)")
     compare.add_argument("--against-set", dest="against_overrides", action="append", default=[],
-                         metavar="KEY=VALUE", help="override a setting of the second bake")
+                         metavar="KEY=VALUE", help="override a setting of the second bake only "
+                         "(without either option the second bake is the first with "
+                         "method=embree)")
     return parser
 
 
@@ -186,7 +188,8 @@ def _compare(args) -> int:
 
     config = load_config(args.config, args.overrides)
     if args.against_config or args.against_overrides:
-        against = load_config(args.against_config, args.against_overrides)
+        against = load_config(args.against_config or args.config,
+                              args.overrides + args.against_overrides)
     else:
         against = dataclasses.replace(config, shading=ShadingOptions(method="embree"))
     for section in ("scene", "atlas"):

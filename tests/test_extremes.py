@@ -9,7 +9,7 @@ from conftest import bake_instances, world_positions
 from baker import shapes
 from baker.bake import bake
 from baker.config import apply_overrides, config_from_dict
-from baker.scene import MeshInstance, Scene
+from baker.scene import MeshInstance
 
 
 def _bake(scene, **settings):

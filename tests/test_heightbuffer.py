@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from baker.heightbuffer import buffer_grid, build_height_buffer, max_pyramid
 
