@@ -6,19 +6,22 @@ A bake writes its files into a fresh *generation* folder,
 a link to the generation in use.  Publishing a new generation is one atomic
 rename of that ``current`` link, so whenever the process is killed, the folder
 holds either the previous complete result or the new complete result, never a
-mix and never a partial file.  Old generations and links to files the new
-result no longer has are removed after the switch; an unfinished generation
-left by a killed bake is removed by the next one.
+mix and never a partial file.  The replaced generation and links to files the
+new result no longer has are removed after the switch; an unfinished
+generation left by a killed bake is removed by a later one.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
+import time
 import uuid
 from pathlib import Path
 
 STORE = ".baker"
+#: an unpublished generation older than this was left by a killed bake (exports take seconds)
+STALE_SECONDS = 600
 
 
 class Publication:
@@ -60,12 +63,19 @@ class Publication:
             link = self.out / name
             if not (link.is_symlink() and os.readlink(link) == target):
                 _replace_with_link(link, target)
-        _replace_with_link(self.store / "current", self.folder.name)  # the switch
-        self._clean()
+        current = self.store / "current"
+        previous = os.readlink(current) if current.is_symlink() else None
+        _replace_with_link(current, self.folder.name)  # the switch
+        self._clean(previous)
 
-    def _clean(self) -> None:
+    def _clean(self, previous: str | None) -> None:
+        # the replaced generation, and leftovers of killed bakes; a generation younger
+        # than STALE_SECONDS may be another bake of the same scene still exporting
+        now = time.time()
         for old in self.store.iterdir():
-            if old.is_dir() and not old.is_symlink() and old != self.folder:
+            if not old.is_dir() or old.is_symlink() or old == self.folder:
+                continue
+            if old.name == previous or now - old.stat().st_mtime > STALE_SECONDS:
                 shutil.rmtree(old, ignore_errors=True)
         prefix = os.path.join(STORE, self.key, "current", "")
         for link in self.out.iterdir():

@@ -15,7 +15,7 @@ import pytest
 from test_cli import BAKER
 
 from baker.images import read_exr
-from baker.publish import STORE, Publication
+from baker.publish import STALE_SECONDS, STORE, Publication
 
 
 def _publish(out, files):
@@ -51,13 +51,17 @@ def test_a_failure_before_commit_keeps_the_previous_result(tmp_path):
     assert len(list((tmp_path / STORE / "scene").iterdir())) == 2  # current + generation
 
 
-def test_a_killed_generation_is_cleaned_by_the_next_bake(tmp_path):
+def test_a_killed_generation_is_cleaned_by_a_later_bake(tmp_path):
     _publish(tmp_path, {"a.txt": "1"})
     orphan = tmp_path / STORE / "scene" / "g-orphan"
-    orphan.mkdir()
-    (orphan / "a.txt").write_text("partial")
+    busy = tmp_path / STORE / "scene" / "g-busy"  # another bake, still exporting
+    for folder in (orphan, busy):
+        folder.mkdir()
+        (folder / "a.txt").write_text("partial")
+    stale = time.time() - STALE_SECONDS - 1
+    os.utime(orphan, (stale, stale))
     _publish(tmp_path, {"a.txt": "2"})
-    assert not orphan.exists() and _visible(tmp_path) == {"a.txt": "2"}
+    assert not orphan.exists() and busy.exists() and _visible(tmp_path) == {"a.txt": "2"}
 
 
 def _check_complete(out: Path) -> int:
