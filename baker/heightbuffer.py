@@ -9,6 +9,7 @@ level-L cell always covers level-0 cells [i 2^L, (i+1) 2^L).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numba
@@ -48,8 +49,12 @@ class HeightBuffer:
     def nbytes(self) -> int:
         return sum(level.nbytes for level in self.levels)
 
+    @functools.cached_property
     def flat(self):
-        """Levels packed for the numba kernels: (values, offsets, widths, heights)."""
+        """Levels packed for the numba kernels: (values, offsets, widths, heights).
+
+        Packed once per buffer: a bake searches it chunk after chunk.
+        """
         widths = np.array([lv.shape[1] for lv in self.levels], np.int64)
         heights = np.array([lv.shape[0] for lv in self.levels], np.int64)
         offsets = np.concatenate([[0], np.cumsum(widths * heights)[:-1]]).astype(np.int64)

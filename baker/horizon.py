@@ -126,10 +126,9 @@ def horizon_elevation(buffer: HeightBuffer, points: np.ndarray, normals: np.ndar
     out = np.empty((n, directions), np.float32)
     if n == 0:
         return out
-    values, offsets, widths, heights = buffer.flat()
-    gx = (points[:, 0] - buffer.origin[0]) / buffer.cell_size
-    gy = (points[:, 1] - buffer.origin[1]) / buffer.cell_size
-    order = spatial_order(buffer, points)
+    values, offsets, widths, heights = buffer.flat
+    gx, gy = _grid_coordinates(buffer, points)
+    order = _morton_order(gx, gy)
     sorted_out = np.empty_like(out)
     # chunks of receivers handed to threads as they free up: costs vary a lot
     # between open ground and street canyons, and static halves leave a core idle
@@ -143,9 +142,16 @@ def horizon_elevation(buffer: HeightBuffer, points: np.ndarray, normals: np.ndar
 
 def spatial_order(buffer: HeightBuffer, points: np.ndarray) -> np.ndarray:
     """Permutation sorting points by the Morton (Z-order) code of their buffer cell."""
-    gx = (points[:, 0] - buffer.origin[0]) / buffer.cell_size
-    gy = (points[:, 1] - buffer.origin[1]) / buffer.cell_size
+    return _morton_order(*_grid_coordinates(buffer, points))
 
+
+def _grid_coordinates(buffer: HeightBuffer, points: np.ndarray):
+    """x and y of points in cells from the buffer's origin."""
+    return ((points[:, 0] - buffer.origin[0]) / buffer.cell_size,
+            (points[:, 1] - buffer.origin[1]) / buffer.cell_size)
+
+
+def _morton_order(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
     def spread(v):
         v = np.clip(v, 0, 65535).astype(np.uint64)
         v = (v | (v << np.uint64(8))) & np.uint64(0x00FF00FF)
