@@ -86,12 +86,15 @@ def test_killing_a_bake_at_random_moments_never_leaves_a_mix(tmp_path):
     subprocess.run([*cmd, "--set", "directions=4"], check=True, env=env)
     duration = time.perf_counter() - start
     assert _check_complete(out) == 4
-    rng = random.Random(7)
+    # moments spread from early in the bake to past its end, in a shuffled order
+    delays = [d * duration for d in (0.2 + 1.4 * (k + random.Random(k).random()) / 10
+                                     for k in range(10))]
+    random.Random(7).shuffle(delays)
     seen = set()
-    for attempt in range(10):
+    for attempt, delay in enumerate(delays):
         directions = 8 if attempt % 2 == 0 else 12
         proc = subprocess.Popen([*cmd, "--set", f"directions={directions}"], env=env)
-        time.sleep(rng.uniform(0.3, 1.2) * duration)
+        time.sleep(delay)
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         seen.add(_check_complete(out))
