@@ -38,7 +38,9 @@ def _points(buffer, xy, z):
                                                   rows * buffer.cell_size], z])
 
 
-common = settings(max_examples=60, deadline=None,
+# derandomized: the same examples on every run, so CI never meets a new one by chance
+# (run with --hypothesis-seed=random to explore)
+common = settings(max_examples=60, deadline=None, derandomize=True,
                   suppress_health_check=[HealthCheck.too_slow])
 
 
@@ -83,7 +85,8 @@ def test_an_occluder_never_raises_visibility(h, rec, data, weighting):
             <= sky_visibility(e0, rec[2], phi0, weighting) + 1e-12).all()
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=6, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(bumps=arrays(np.float64, (3, 4), elements=st.floats(0, 1)))
 def test_horizon_and_embree_agree_on_generated_terrain(bumps):
     """Random smooth terrain (three Gaussian hills, slopes up to about 1): mean
