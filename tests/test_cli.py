@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -77,8 +78,10 @@ BAD_INPUT = [
     (lambda t: ["bake", _bad(t, "", "empty.glb")], "empty.glb: cannot read scene"),
     (lambda t: ["bake", _truncated(t)], "truncated.glb: cannot read scene"),
     (lambda t: ["bake", _bad(t, "glTF garbage", "corrupt.glb")], "corrupt.glb: cannot read scene"),
+    # (which of the two depends on whether trimesh finds a text-encoding detector)
     (lambda t: ["bake", _binary(t, "corrupt.obj")],
-     "corrupt.obj: cannot read scene (not valid OBJ text"),
+     re.compile(r"corrupt\.obj: (cannot read scene \(not valid OBJ text|the scene has no "
+                r"triangles)")),
     (lambda t: ["bake", _bad(t, "ply\nformat ascii 1.0\nelement vertex 3\n", "cut.ply")],
      "cut.ply: cannot read scene"),
     (lambda t: ["bake", _bad(t, "v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "nan.obj")],
@@ -114,7 +117,7 @@ def test_bad_input_is_one_line_nonzero_and_writes_nothing(tmp_path, make_args, m
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("baker: error: "), proc.stderr
-    assert message in lines[0]
+    assert (message.search(lines[0]) if isinstance(message, re.Pattern) else message in lines[0])
     assert "Traceback" not in proc.stderr
     assert not out.exists()
 
