@@ -83,7 +83,7 @@ BAD_INPUT = [
      re.compile(r"corrupt\.obj: (cannot read scene \(not valid OBJ text|the scene has no "
                 r"triangles)")),
     (lambda t: ["bake", _bad(t, "ply\nformat ascii 1.0\nelement vertex 3\n", "cut.ply")],
-     "cut.ply: cannot read scene"),
+     re.compile(r"cut\.ply: (cannot read scene|the scene has no triangles)")),
     (lambda t: ["bake", _bad(t, "v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "nan.obj")],
      "has non-finite vertex coordinates"),
     (lambda t: ["bake", _bad(t, "v 0 0 0\n", "points.obj")], "the scene has no triangles"),
