@@ -29,6 +29,11 @@ def error_stats(difference: np.ndarray) -> dict:
             "p95_abs": float(np.percentile(magnitude, 95)), "max_abs": float(magnitude.max())}
 
 
+def compared_texels(a: BakeResult, b: BakeResult) -> np.ndarray:
+    """(N,) bool: texels both bakes can see; inside geometry (by either's rays) they never are."""
+    return ~(a.inside | b.inside)
+
+
 def compare_bakes(a: BakeResult, b: BakeResult, labels: tuple[str, str] = ("a", "b")) -> dict:
     """Compare two bakes of the same texels.
 
@@ -50,8 +55,7 @@ def compare_bakes(a: BakeResult, b: BakeResult, labels: tuple[str, str] = ("a", 
         raise BakerError("compare: the two bakes have different lightmap texels; give both "
                          "the same scene and atlas settings")
     difference = b.visibility - a.visibility
-    # texels inside geometry (either bake's rays say so) are never seen: leave them out
-    valid = ~(a.inside | b.inside)
+    valid = compared_texels(a, b)
     covered = a.covered
     return {
         "labels": list(labels),
@@ -72,7 +76,7 @@ def compare_bakes(a: BakeResult, b: BakeResult, labels: tuple[str, str] = ("a", 
 def difference_pages(a: BakeResult, b: BakeResult) -> np.ndarray:
     """(P, H, W, 4) float32: RGB = b - a on compared texels, A = 1 there, 0 elsewhere."""
     t = a.texels
-    valid = ~(a.inside | b.inside)
+    valid = compared_texels(a, b)
     pages = np.zeros(a.pages.shape, np.float32)
     pages[t.page[valid], t.y[valid], t.x[valid], :3] = (b.visibility - a.visibility)[valid, None]
     pages[t.page[valid], t.y[valid], t.x[valid], 3] = 1.0
