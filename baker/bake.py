@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +26,7 @@ from .config import BakeConfig
 from .dilate import dilate_charts
 from .errors import BakerError
 from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
-from .publish import Publication
+from .publish import Publication, refuse_foreign_outputs
 from .horizon import direction_offsets, horizon_elevation, receiver_points, spatial_order
 from .raster import Texels, rasterize_atlas
 from .rays import RayScene, surface_epsilon
@@ -142,6 +143,8 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
     centre = (lo + hi) / 2  # all later geometry is relative to this, in float64
 
     _check_memory(scene, world, lo, hi, config)
+    if out_dir is not None:
+        refuse_foreign_outputs(out_dir, scene.name, output_patterns(scene.name))
 
     with stage("unwrap"):
         # in texel units and without the node's rotation and translation: the layout
@@ -401,6 +404,13 @@ def output_names(stem: str, pages: int) -> dict[str, object]:
     """File names a bake writes into its output folder."""
     return {"exr": [f"{stem}.lightmap.{p}.exr" for p in range(pages)],
             "glb": f"{stem}.glb", "report": f"{stem}.bake.json"}
+
+
+def output_patterns(stem: str) -> list[str]:
+    """Regular expressions for every name :func:`output_names` can give, any page count."""
+    names = output_names(stem, 1)
+    return [re.escape(names["glb"]), re.escape(names["report"]),
+            re.escape(names["exr"][0]).replace(r"\.0\.exr", r"\.\d+\.exr")]
 
 
 def write_outputs(result: BakeResult, publication: Publication) -> dict[str, object]:

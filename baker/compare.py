@@ -9,6 +9,7 @@ cannot: eaves, arches, undersides).
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -90,6 +91,11 @@ def colour_map(difference: np.ndarray, mask: np.ndarray, limit: float) -> np.nda
     rgb = np.where(s > 0, white + s * (np.array([0.85, 0.1, 0.1]) - white),
                    white - s * (np.array([0.1, 0.25, 0.85]) - white))
     return np.where(mask[..., None], rgb, 0.5)
+
+
+def comparison_patterns(stem: str) -> list[str]:
+    """Regular expressions for the names :func:`write_comparison` can give."""
+    return [re.escape(stem) + r"\.diff\.\d+\.(?:exr|png)", re.escape(f"{stem}.compare.json")]
 
 
 def write_comparison(a: BakeResult, b: BakeResult, summary: dict, out_dir: str | Path) -> dict:

@@ -14,10 +14,13 @@ generation left by a killed bake is removed by a later one.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import time
 import uuid
 from pathlib import Path
+
+from .errors import BakerError
 
 STORE = ".baker"
 #: an unpublished generation older than this was left by a killed bake (exports take seconds)
@@ -57,6 +60,9 @@ class Publication:
 
     def commit(self) -> None:
         """Make this generation the visible result, atomically."""
+        # checked before the bake started (refuse_foreign_outputs); checked again here
+        # because a file may have appeared under an output's name since
+        refuse_foreign_outputs(self.out, self.key, [re.escape(n) for n in self.names])
         for name in self.names:
             # links are stable (they go through `current`); make any that are missing
             target = os.path.join(STORE, self.key, "current", name)
@@ -81,6 +87,44 @@ class Publication:
         for link in self.out.iterdir():
             if link.is_symlink() and os.readlink(link).startswith(prefix) and not link.exists():
                 link.unlink()
+
+
+def refuse_foreign_outputs(out_dir: str | Path, key: str, patterns: list[str]) -> None:
+    """Refuse to publish over a file baker did not write.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        The output folder (it may not exist yet).
+    key : str
+        The result's key, as given to :class:`Publication`.
+    patterns : list of str
+        Regular expressions matching the whole names the result may take
+        (page counts are not known before the unwrap).
+
+    Raises
+    ------
+    BakerError
+        Naming the first such file: a regular file, a folder, or a link
+        that is not baker's, under one of those names.  Above all this
+        keeps a bake from replacing its own input scene.
+    """
+    out = Path(out_dir)
+    if not out.is_dir():
+        return
+    match = re.compile("|".join(f"(?:{p})" for p in patterns))
+    for path in sorted(out.iterdir()):
+        if match.fullmatch(path.name) and not _owned(path, key):
+            what = "a folder" if path.is_dir() and not path.is_symlink() else "a file"
+            raise BakerError(f"{path}: {what} baker did not write has the name of an output; "
+                             "bake into another folder with -o (baker never replaces files "
+                             "it did not write)")
+
+
+def _owned(path: Path, key: str) -> bool:
+    if not path.is_symlink():
+        return not os.path.lexists(path)
+    return os.readlink(path) == os.path.join(STORE, key, "current", path.name)
 
 
 def _replace_with_link(path: Path, target: str) -> None:

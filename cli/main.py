@@ -124,6 +124,9 @@ def _prepare(args, config: BakeConfig):
         scene = demo_scene()
     else:
         scene = load_scene(args.scene, config.scene.up_axis, config.scene.scale)
+    if not args.out.strip():
+        raise BakerError("-o '': the output folder is empty; name one (-o . for the "
+                         "current folder)")
     # checked, not created: the folder appears only when a result is published
     out = Path(args.out)
     existing = next(p for p in (out, *out.absolute().parents) if p.exists())
@@ -182,9 +185,11 @@ def _bake(args) -> int:
 def _compare(args) -> int:
     import dataclasses
 
-    from baker.bake import bake
-    from baker.compare import compare_bakes, format_table, write_comparison
+    from baker.bake import bake, output_patterns
+    from baker.compare import (comparison_patterns, compare_bakes, format_table,
+                               write_comparison)
     from baker.config import ShadingOptions
+    from baker.publish import refuse_foreign_outputs
 
     config = load_config(args.config, args.overrides)
     if args.against_config or args.against_overrides:
@@ -200,6 +205,10 @@ def _compare(args) -> int:
     labels = (config.shading.method, against.shading.method)
     if labels[0] == labels[1]:
         labels = ("a", "b")
+    # every output of both bakes and of the comparison, checked before any work
+    refuse_foreign_outputs(out, f"{scene.name}.compare", comparison_patterns(scene.name))
+    for label in labels:
+        refuse_foreign_outputs(out / label, scene.name, output_patterns(scene.name))
     results = []
     for label, cfg in zip(labels, (config, against)):
         progress = None if args.quiet else _Progress(sys.stderr, prefix=f"{label}: ")

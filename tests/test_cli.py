@@ -167,3 +167,52 @@ def test_warns_when_charts_are_shrunk_to_fit_the_page(tmp_path):
     assert "baker: warning: charts were shrunk to fit 256-texel pages" in proc.stderr
     report = json.loads((tmp_path / "out" / "field.bake.json").read_text())
     assert report["atlas"]["texels_per_unit_achieved"] < 0.15
+
+
+def _box_glb(path):
+    import trimesh
+
+    trimesh.Scene(trimesh.creation.box(extents=(4, 4, 4))).export(path)
+    return path
+
+
+@pytest.mark.parametrize("command,blocker", [
+    ("bake", "city.glb"),  # the input itself: `baker bake d/city.glb -o d`
+    ("bake", "city.bake.json"),
+    ("bake", "city.lightmap.3.exr"),
+    ("compare", "city.compare.json"),
+    ("compare", "city.diff.0.png"),
+])
+def test_outputs_never_replace_files_baker_did_not_write(tmp_path, command, blocker):
+    folder = tmp_path / "d"
+    folder.mkdir()
+    if blocker == "city.glb":
+        scene = _box_glb(folder / "city.glb")
+    else:
+        scene = _box_glb(tmp_path / "city.glb")
+        (folder / blocker).write_bytes(b"the user's own file")
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    proc = run(command, scene, "-o", folder, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert lines == [f"baker: error: {folder / blocker}: a file baker did not write has the name "
+                     "of an output; bake into another folder with -o (baker never replaces "
+                     "files it did not write)"]
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before  # nothing touched
+    assert not (folder / blocker).is_symlink()
+
+
+def test_a_bake_replaces_its_own_earlier_result(tmp_path):
+    scene = _box_glb(tmp_path / "city.glb")
+    for _ in range(2):
+        proc = run("bake", scene, "-o", tmp_path / "out", cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "out" / "city.glb").is_symlink()
+
+
+def test_empty_output_folder_is_refused(tmp_path):
+    proc = run("bake", "-o", "", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == ("baker: error: -o '': the output folder is empty; name one "
+                                   "(-o . for the current folder)")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

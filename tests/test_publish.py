@@ -120,3 +120,16 @@ def test_ctrl_c_stops_promptly_with_exit_130_and_keeps_the_old_result(tmp_path, 
     assert "Traceback" not in stderr
     assert _check_complete(out) == 4  # the demo result from before, untouched
     assert not (out / "delft.glb").exists()
+
+
+def test_commit_refuses_a_file_that_appeared_under_an_output_name(tmp_path):
+    """The bake checks before it starts; a file made since then is still never replaced."""
+    from baker.errors import BakerError
+
+    with pytest.raises(BakerError, match="a file baker did not write"):
+        with Publication(tmp_path, "scene") as pub:
+            pub.path("a.txt").write_text("new")
+            (tmp_path / "a.txt").write_text("the user's")
+            pub.commit()
+    assert (tmp_path / "a.txt").read_text() == "the user's"
+    assert list((tmp_path / STORE / "scene").iterdir()) == []  # the generation is gone
