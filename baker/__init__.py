@@ -7,10 +7,12 @@ unwrap's child process) do not pay for numba and trimesh at import time.
 __version__ = "0.1.0"
 
 _LAZY = {
-    "bake": "baker.bake",
-    "BakeResult": "baker.bake",
+    "bake": "baker.pipeline",
+    "bake_file": "baker.pipeline",
+    "BakeResult": "baker.pipeline",
     "BakeConfig": "baker.config",
     "config_from_dict": "baker.config",
+    "config_from_overrides": "baker.config",
     "load_scene": "baker.scene",
     "BakerError": "baker.errors",
 }

@@ -14,10 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .bake import BakeResult
-from .errors import BakerError
+from .config import BakeConfig
+from .errors import BakerError, ConfigError
+from .export import output_patterns
 from .images import encode_png, write_exr
-from .publish import Publication
+from .pipeline import BakeResult, bake, check_output_folder
+from .publish import Publication, refuse_foreign_outputs
 
 
 def error_stats(difference: np.ndarray) -> dict:
@@ -35,13 +37,65 @@ def compared_texels(a: BakeResult, b: BakeResult) -> np.ndarray:
     return ~(a.inside | b.inside)
 
 
-def compare_bakes(a: BakeResult, b: BakeResult, labels: tuple[str, str] = ("a", "b")) -> dict:
-    """Compare two bakes of the same texels.
+def compare_file(path: str | Path | None, config: BakeConfig, against: BakeConfig,
+                 out_dir: str | Path, progress=None, **options) -> dict:
+    """What ``baker compare`` does: bake a scene file two ways and compare them.
+
+    Both bakes and the comparison are published under ``out_dir``: the bakes
+    in ``out_dir/<label>/`` (labels: the two methods, or ``a`` and ``b``),
+    the difference pages and ``<stem>.compare.json`` beside them.
+
+    Parameters
+    ----------
+    path : path-like or None
+        Scene file; None bakes the built-in demo.
+    config, against : BakeConfig
+        The two bakes; they must share the ``scene`` and ``atlas`` settings.
+    out_dir : path-like
+    progress : callable(label, StageEvent), optional
+    options
+        Passed to :func:`baker.pipeline.bake` (cache_dir, cancel, threads).
+
+    Returns
+    -------
+    dict, the comparison summary (:func:`compare_bakes` with the file names).
+    """
+    from .scene import load_scene
+    from .shapes import demo_scene
+
+    for section in ("scene", "atlas"):
+        if getattr(config, section) != getattr(against, section):
+            raise ConfigError(f"compare: the two bakes differ in '{section}' settings, so their "
+                              "texels would differ; compare bakes of one scene and atlas")
+    scene = demo_scene() if path is None else load_scene(path, config.scene.up_axis,
+                                                         config.scene.scale)
+    check_output_folder(out_dir)
+    out = Path(out_dir)
+    labels = (config.shading.method, against.shading.method)
+    if labels[0] == labels[1]:
+        labels = ("a", "b")
+    # every output of both bakes and of the comparison, checked before any work
+    refuse_foreign_outputs(out, f"{scene.name}.compare", comparison_patterns(scene.name))
+    for label in labels:
+        refuse_foreign_outputs(out / label, scene.name, output_patterns(scene.name))
+    results = []
+    for label, cfg in zip(labels, (config, against)):
+        results.append(bake(scene, cfg, out_dir=out / label, progress=None if progress is None
+                            else (lambda event, label=label: progress(label, event)),
+                            **options))
+    summary = write_comparison(*results, compare_bakes(*results, labels), out)
+    return dict(summary, reports=[r.report for r in results])
+
+
+def compare_bakes(a: BakeResult, b: BakeResult, labels: tuple[str, str] = ("a", "b"),
+                  channel: str = "visibility") -> dict:
+    """Compare one result channel of two bakes of the same texels.
 
     Returns
     -------
     dict
-        ``labels``, ``seconds`` (total of each bake), and ``errors`` of b - a:
+        ``labels``, ``channel``, ``seconds`` (total of each bake), and
+        ``errors`` of b - a:
         ``overall``, ``height_field``, ``covered`` and ``meshes`` (per instance
         name), each as :func:`error_stats`.
 
@@ -55,11 +109,12 @@ def compare_bakes(a: BakeResult, b: BakeResult, labels: tuple[str, str] = ("a", 
                                   np.array_equal(ta.x, tb.x) and np.array_equal(ta.y, tb.y)):
         raise BakerError("compare: the two bakes have different lightmap texels; give both "
                          "the same scene and atlas settings")
-    difference = b.visibility - a.visibility
+    difference = b.channels[channel] - a.channels[channel]
     valid = compared_texels(a, b)
     covered = a.covered
     return {
         "labels": list(labels),
+        "channel": channel,
         "methods": [a.config.shading.method, b.config.shading.method],
         "seconds": {labels[0]: float(sum(a.report["seconds"].values())),
                     labels[1]: float(sum(b.report["seconds"].values()))},
@@ -74,12 +129,13 @@ def compare_bakes(a: BakeResult, b: BakeResult, labels: tuple[str, str] = ("a", 
     }
 
 
-def difference_pages(a: BakeResult, b: BakeResult) -> np.ndarray:
-    """(P, H, W, 4) float32: RGB = b - a on compared texels, A = 1 there, 0 elsewhere."""
+def difference_pages(a: BakeResult, b: BakeResult, channel: str = "visibility") -> np.ndarray:
+    """(P, H, W, 4) float32: RGB = b - a of a channel on compared texels, A = 1 there."""
     t = a.texels
     valid = compared_texels(a, b)
     pages = np.zeros(a.pages.shape, np.float32)
-    pages[t.page[valid], t.y[valid], t.x[valid], :3] = (b.visibility - a.visibility)[valid, None]
+    difference = b.channels[channel] - a.channels[channel]
+    pages[t.page[valid], t.y[valid], t.x[valid], :3] = difference[valid, None]
     pages[t.page[valid], t.y[valid], t.x[valid], 3] = 1.0
     return pages
 
@@ -104,7 +160,7 @@ def write_comparison(a: BakeResult, b: BakeResult, summary: dict, out_dir: str |
     The files are published together (:mod:`baker.publish`).
     """
     stem = a.scene.name
-    pages = difference_pages(a, b)
+    pages = difference_pages(a, b, summary["channel"])
     errors = np.abs(pages[..., 0][pages[..., 3] > 0])
     # colour range: the 99th percentile of |b - a|, so a few outliers do not wash it out
     limit = max(float(np.percentile(errors, 99)) if len(errors) else 0.0, 1e-3)

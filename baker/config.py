@@ -89,7 +89,8 @@ class HorizonOptions:
 
     directions: int = field(default=16, metadata=_number(1, 1024, integer=True,
                                                          doc="azimuths per texel"))
-    search: str = field(default="hierarchical", metadata=_choice("hierarchical", "brute"))
+    search: str = field(default="hierarchical", metadata=_choice(
+        "hierarchical", "brute", doc="pyramid traversal, or every cell (identical results)"))
     cell_size: float | None = field(default=None, metadata=_number(
         0.0, lo_open=True, optional=True, doc="height-buffer cell side in metres (null: one texel)"))
     max_buffer_mb: float = field(default=512.0, metadata=_number(
@@ -100,7 +101,9 @@ class HorizonOptions:
 class SkyOptions:
     """The sky being integrated over the horizon profile."""
 
-    weighting: str = field(default="cosine", metadata=_choice("cosine", "solid_angle"))
+    weighting: str = field(default="cosine", metadata=_choice(
+        "cosine", "solid_angle",
+        doc="irradiance of a uniform sky (open ground = 1), or the sky view factor"))
     sky_color: tuple[float, float, float] = field(default=(1.0, 1.0, 1.0), metadata=_color(
         "linear RGB radiance of the uniform sky"))
 
@@ -109,7 +112,8 @@ class SkyOptions:
 class OutputOptions:
     """Output file formats."""
 
-    exr_dtype: str = field(default="half", metadata=_choice("half", "float"))
+    exr_dtype: str = field(default="half", metadata=_choice(
+        "half", "float", doc="EXR pixel type"))
 
 
 @dataclass(frozen=True)
@@ -251,3 +255,8 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any],
             section = KEY_SECTION[key]
         merged.setdefault(section, {})[key] = value
     return merged
+
+
+def config_from_overrides(settings: Mapping[str, Any], source: str = "settings") -> BakeConfig:
+    """A validated config from ``{'key' or 'section.key': value}`` over the defaults."""
+    return config_from_dict(apply_overrides({}, settings, source), source)

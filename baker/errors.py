@@ -20,3 +20,7 @@ class SceneError(BakerError):
 
 class UnwrapError(BakerError):
     """The lightmap unwrap (xatlas) failed."""
+
+
+class BakeCancelled(Exception):
+    """The caller's ``cancel`` check asked the bake to stop; nothing was written."""

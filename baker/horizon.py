@@ -1,4 +1,4 @@
-"""Horizon search over the height buffer (DESIGN.md section 2).
+"""Horizon search over the height buffer (docs/method.md, "Hierarchical search").
 
 For every receiver and each of K azimuths the search returns the elevation of
 the horizon, already clamped below by the receiver's tangent plane and by 0
@@ -24,8 +24,13 @@ import numpy as np
 
 from .heightbuffer import HeightBuffer
 from .sequences import hash_uniform
+from .sky import sky_visibility
 
 SEARCH_MODES = ("hierarchical", "brute")
+
+#: texel-direction queries per search chunk: bounds the (chunk, K) elevation
+#: array to 16 MiB whatever the direction count
+SEARCH_CHUNK_QUERIES = 1 << 22
 
 #: receivers per work item of the parallel search (measured: 1024 beats static halves by 5-8%)
 PARALLEL_CHUNK = 1024
@@ -87,6 +92,55 @@ def direction_offsets(texel_ids: np.ndarray, directions: int) -> np.ndarray:
     return hash_uniform(texel_ids) * (2.0 * np.pi / directions)
 
 
+def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: np.ndarray,
+                         face_normals: np.ndarray, texel_ids: np.ndarray, directions: int,
+                         search: str = "hierarchical", weighting: str = "cosine",
+                         progress=None) -> np.ndarray:
+    """Sky visibility of lightmap texels by the horizon search.
+
+    Offsets the receivers (:func:`receiver_points`), rotates each texel's
+    direction set (:func:`direction_offsets`), orders the texels once in
+    Morton order of their buffer cell (spatial locality keeps the pyramid in
+    cache), and searches and integrates them in chunks that bound the
+    (chunk, K) elevation array.
+
+    Parameters
+    ----------
+    buffer : HeightBuffer
+    positions, normals, face_normals : (N, 3) float64
+        Texel positions (buffer frame, metres), unit shading and face normals.
+    texel_ids : (N,) int64
+        Stable texel ids (they seed the rotation of the direction set).
+    directions : int
+        K, azimuths per texel.
+    search : {'hierarchical', 'brute'}
+    weighting : {'cosine', 'solid_angle'}
+        See :func:`baker.sky.sky_visibility`.
+    progress : callable(done, total), optional
+        Called after each chunk.
+
+    Returns
+    -------
+    (N,) float64 in [0, 1]
+    """
+    _check_search(search)
+    normals = np.ascontiguousarray(normals, np.float64)
+    phi0 = direction_offsets(texel_ids, directions)
+    receivers = receiver_points(positions, normals, buffer.cell_size, face_normals)
+    gx, gy = _grid_coordinates(buffer, receivers)
+    order = _morton_order(gx, gy)
+    visibility = np.empty(len(receivers))
+    chunk = max(1024, SEARCH_CHUNK_QUERIES // directions)
+    for start in range(0, len(order), chunk):
+        part = order[start:start + chunk]
+        elevation = _elevation_in_order(buffer, gx[part], gy[part], receivers[part, 2],
+                                        normals[part], phi0[part], directions, search)
+        visibility[part] = sky_visibility(elevation, normals[part], phi0[part], weighting)
+        if progress is not None:
+            progress(min(len(order), start + chunk), len(order))
+    return visibility
+
+
 def horizon_elevation(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarray,
                       phi0: np.ndarray, directions: int, search: str = "hierarchical"
                       ) -> np.ndarray:
@@ -118,31 +172,37 @@ def horizon_elevation(buffer: HeightBuffer, points: np.ndarray, normals: np.ndar
     Receivers are processed in Morton order of their buffer cell (spatial
     locality keeps the pyramid in cache); results come back in input order.
     """
-    if search not in SEARCH_MODES:
-        raise ValueError(f"search must be one of {SEARCH_MODES}, got {search!r}")
+    _check_search(search)
     points = np.ascontiguousarray(points, np.float64)
-    normals = np.ascontiguousarray(normals, np.float64)
-    n = len(points)
-    out = np.empty((n, directions), np.float32)
-    if n == 0:
-        return out
-    values, offsets, widths, heights = buffer.flat
     gx, gy = _grid_coordinates(buffer, points)
     order = _morton_order(gx, gy)
-    sorted_out = np.empty_like(out)
-    # chunks of receivers handed to threads as they free up: costs vary a lot
-    # between open ground and street canyons, and static halves leave a core idle
-    with numba.parallel_chunksize(PARALLEL_CHUNK):
-        _search(values, offsets, widths, heights, buffer.cell_size, gx[order], gy[order],
-                points[order, 2], normals[order], np.ascontiguousarray(phi0, np.float64)[order],
-                directions, search == "hierarchical", sorted_out)
-    out[order] = sorted_out
+    out = np.empty((len(points), directions), np.float32)
+    out[order] = _elevation_in_order(buffer, gx[order], gy[order], points[order, 2],
+                                     np.ascontiguousarray(normals, np.float64)[order],
+                                     np.ascontiguousarray(phi0, np.float64)[order],
+                                     directions, search)
     return out
 
 
-def spatial_order(buffer: HeightBuffer, points: np.ndarray) -> np.ndarray:
-    """Permutation sorting points by the Morton (Z-order) code of their buffer cell."""
-    return _morton_order(*_grid_coordinates(buffer, points))
+def _check_search(search: str) -> None:
+    if search not in SEARCH_MODES:
+        raise ValueError(f"search must be one of {SEARCH_MODES}, got {search!r}")
+
+
+def _elevation_in_order(buffer, gx, gy, z, normals, phi0, directions, search):
+    """(N, K) float32 elevations of receivers given in grid coordinates, as ordered."""
+    out = np.empty((len(gx), directions), np.float32)
+    if len(gx) == 0:
+        return out
+    values, offsets, widths, heights = buffer.flat
+    # chunks of receivers handed to threads as they free up: costs vary a lot
+    # between open ground and street canyons, and static halves leave a core idle
+    with numba.parallel_chunksize(PARALLEL_CHUNK):
+        _search(values, offsets, widths, heights, buffer.cell_size,
+                np.ascontiguousarray(gx), np.ascontiguousarray(gy), np.ascontiguousarray(z),
+                np.ascontiguousarray(normals), np.ascontiguousarray(phi0), directions,
+                search == "hierarchical", out)
+    return out
 
 
 def _grid_coordinates(buffer: HeightBuffer, points: np.ndarray):
@@ -152,6 +212,7 @@ def _grid_coordinates(buffer: HeightBuffer, points: np.ndarray):
 
 
 def _morton_order(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+    """Permutation sorting points by the Morton (Z-order) code of their buffer cell."""
     def spread(v):
         v = np.clip(v, 0, 65535).astype(np.uint64)
         v = (v | (v << np.uint64(8))) & np.uint64(0x00FF00FF)

@@ -24,12 +24,15 @@ class RayScene:
     ----------
     triangles : (F, 3, 3) float
         Corner positions in the scene-centred frame, metres.
+    threads : int, optional
+        Threads tracing at once; None uses every core.
     """
 
-    def __init__(self, triangles: np.ndarray):
+    def __init__(self, triangles: np.ndarray, threads: int | None = None):
         from embreex import rtcore_scene
         from embreex.mesh_construction import TriangleMesh
 
+        self.threads = threads or os.cpu_count() or 1
         self._scene = rtcore_scene.EmbreeScene()
         TriangleMesh(self._scene, np.ascontiguousarray(triangles, np.float32))
         # embree commits the scene on the first run(); do it here, single-threaded
@@ -39,7 +42,7 @@ class RayScene:
     def occluded(self, origins: np.ndarray, directions: np.ndarray,
                  max_distance: float = np.inf) -> np.ndarray:
         """(N,) bool: does the ray from each origin along each direction hit anything?"""
-        # OCCLUDED with output=False: 0 = occluded, -1 = clear (DESIGN.md 6)
+        # embreex: OCCLUDED with output=True returns garbage; output=False gives 0 = occluded, -1 = clear
         return self._run(origins, directions, max_distance, "OCCLUDED") == 0
 
     def first_hit(self, origins: np.ndarray, directions: np.ndarray,
@@ -59,7 +62,7 @@ class RayScene:
             dists = np.full(stop - start, min(max_distance, 3.0e38), np.float32)
             out[start:stop] = self._scene.run(o, d, dists=dists, query=query, output=False)
 
-        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        with ThreadPoolExecutor(max_workers=self.threads) as pool:
             list(pool.map(run, range(0, n, RAY_CHUNK)))
         return out
 

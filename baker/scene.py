@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import SceneOptions
 from .errors import SceneError
 
 #: file suffixes that :func:`load_scene` reads
@@ -83,12 +84,16 @@ class Scene:
         Internal world frame to the output glTF frame (y up, metres).
     skipped_meshes : list of str
         Meshes without faces that were left out.
+    read_with : SceneOptions or None
+        The up axis and scale the file was read with (None: built in memory,
+        already z up in metres).
     """
 
     instances: list[MeshInstance]
     name: str = "scene"
     output_frame: np.ndarray = field(default_factory=lambda: np.linalg.inv(Y_UP_TO_Z_UP))
     skipped_meshes: list[str] = field(default_factory=list)
+    read_with: SceneOptions | None = None
 
     def transformed(self, matrix: np.ndarray) -> "Scene":
         """The scene with every instance moved by a (4, 4) world-frame transform."""
@@ -169,7 +174,8 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
     if not instances:
         raise SceneError(f"{path}: the scene has no triangles to bake")
     return Scene(instances=instances, name=path.stem,
-                 output_frame=np.linalg.inv(Y_UP_TO_Z_UP), skipped_meshes=skipped)
+                 output_frame=np.linalg.inv(Y_UP_TO_Z_UP), skipped_meshes=skipped,
+                 read_with=SceneOptions(up_axis=up_axis, scale=scale))
 
 
 def _node_name(graph, node: str, geometry: str) -> str:

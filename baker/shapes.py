@@ -118,3 +118,21 @@ def demo_scene() -> Scene:
     building = prism("L_building", footprint, 0.0, 12.0, fan_from=3)
     ground = plane("ground", 60.0, 60.0)
     return Scene(instances=[ground, building], name="demo")
+
+
+def village_scene(folder) -> Scene:
+    """The village of ``folder/*.glb`` (houses with eaves, a tree) on a ground plane.
+
+    The ground is twice the village's extent, at its lowest point.  The tests
+    and benchmarks bake it from ``tests/data/village``.
+    """
+    from pathlib import Path
+
+    from .scene import load_scene
+
+    instances = [inst for path in sorted(Path(folder).glob("*.glb"))
+                 for inst in load_scene(path).instances]
+    lo, hi = Scene(instances).bounds()
+    centre, size = (lo + hi) / 2, 2 * (hi - lo)[:2].max()
+    ground = plane("ground", size, size, center=(centre[0], centre[1], lo[2]))
+    return Scene(instances=instances + [ground], name="village")

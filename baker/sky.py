@@ -1,4 +1,4 @@
-"""Exact integral of a uniform sky over a per-sector horizon profile (DESIGN.md 3).
+"""Exact integral of a uniform sky over a per-sector horizon profile (docs/method.md, "Sky integral").
 
 Sector k (width dphi = 2 pi / K, centred on phi_k) sees the sky between a
 lower elevation e_lo (the horizon, clamped by the tangent plane and 0: what

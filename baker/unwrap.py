@@ -138,8 +138,8 @@ def _run_xatlas(arrays, texels_per_unit, max_page_size, padding):
         for vertices, faces in arrays:
             atlas.add_mesh(vertices, faces)
         chart = xatlas.ChartOptions()
-        # Large smooth charts make xatlas very slow (DESIGN.md 6); no chart needs
-        # to be bigger than a quarter page anyway.
+        # Large smooth charts make xatlas very slow (a 100k-triangle height field:
+        # over 200 s, 14 s with this bound); no chart needs more than a quarter page.
         chart.max_chart_area = float((max_page_size / texels_per_unit) ** 2 / 4)
         pack = xatlas.PackOptions()
         pack.texels_per_unit = texels_per_unit

@@ -2,7 +2,7 @@
 
     python benchmarks/accuracy.py
 
-For each closed-form case of DESIGN.md section 5 (the scenes and exact values
+For each closed-form case of baker.closed_form (the scenes and exact values
 of tests/test_closed_form.py): the max and mean |error| of the horizon bake
 (64 directions) and of the Embree bake (256 samples), both weightings.  Then
 the invariance checks: the demo scene moved by 1e5-1e7 m, scaled by 1e-3 and
@@ -13,18 +13,13 @@ to 1e-6).
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from test_closed_form import CASES, K, _bake_case  # noqa: E402
-
-from baker import shapes  # noqa: E402
-from baker.bake import bake  # noqa: E402
-from baker.config import apply_overrides, config_from_dict  # noqa: E402
+from baker import shapes
+from baker.closed_form import CASES, K, bake_case
+from baker.config import config_from_overrides
+from baker.pipeline import bake
 
 
 def _row(label, d):
@@ -36,16 +31,16 @@ def main() -> None:
     print(f"{'closed-form case':<44} {'max|err|':>10} {'mean|err|':>10} {'exact':>8}")
     for name, case in CASES.items():
         for weighting in ("cosine", "solid_angle"):
-            value, exact, _, _ = _bake_case(case, weighting, directions=K)
+            value, exact, _, _ = bake_case(case, weighting, directions=K)
             _row(f"{name} {weighting} horizon K={K}", value - exact)
-            value, exact, _, _ = _bake_case(case, weighting, method="embree", samples=256)
+            value, exact, _, _ = bake_case(case, weighting, method="embree", samples=256)
             _row(f"{name} {weighting} embree S=256", value - exact)
 
     demo = shapes.demo_scene()
     turn = np.array([[0, -1, 0, 0], [1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
     print(f"\n{'invariance (demo scene)':<44} {'max|d|':>10} {'mean|d|':>10} {'<1e-6':>8}")
     def run(scene, **settings):
-        return bake(scene, config_from_dict(apply_overrides({}, settings))).visibility
+        return bake(scene, config_from_overrides(settings)).visibility
 
     for method in ("horizon", "embree"):
         reference = run(demo, method=method, samples=64)

@@ -14,20 +14,18 @@ plane twice its extent.  Every kernel is compiled before timing.
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from baker.compare import compare_bakes
+from baker.config import config_from_overrides
+from baker.pipeline import bake
+from baker.scene import load_scene
+from baker.shapes import village_scene
 
-from conftest import DATA, village_scene  # noqa: E402
+DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
 
-from baker.bake import bake  # noqa: E402
-from baker.compare import compare_bakes  # noqa: E402
-from baker.config import apply_overrides, config_from_dict  # noqa: E402
-from baker.scene import load_scene  # noqa: E402
-
-SCENES = {"delft": lambda: load_scene(DATA / "delft.glb"), "village": village_scene}
+SCENES = {"delft": lambda: load_scene(DATA / "delft.glb"), "village": lambda: village_scene(DATA / "village")}
 
 
 def main() -> None:
@@ -39,7 +37,7 @@ def main() -> None:
     cache = tempfile.mkdtemp(prefix="baker-bench-")
 
     def run(scene, **settings):
-        config = config_from_dict(apply_overrides({}, settings))
+        config = config_from_overrides(settings)
         result = bake(scene, config, cache_dir=cache)
         return result, sum(result.report["seconds"].values()) - result.report["seconds"]["unwrap"]
 

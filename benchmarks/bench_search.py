@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from baker.bake import bake
+from baker.pipeline import bake
 from baker.heightbuffer import buffer_grid, build_height_buffer
 from baker.horizon import direction_offsets, horizon_elevation, receiver_points
 from baker.scene import load_scene

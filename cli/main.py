@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import yaml
@@ -90,21 +89,19 @@ class _Progress:
     def __init__(self, stream, prefix: str = ""):
         self.stream = stream
         self.live = stream.isatty()
-        self.index = 0
         self.prefix = prefix
 
     def __call__(self, event) -> None:
+        step = f"[{event.index}/{event.count}]"
         if event.kind == "start":
-            self.index += 1
-            self._line(f"[{self.index}] {event.stage} ...", final=False)
+            self._line(f"{step} {event.stage} ...", final=False)
         elif event.kind == "progress" and self.live and event.total:
             filled = int(30 * event.done / event.total)
-            self._line(f"[{self.index}] {event.stage} "
+            self._line(f"{step} {event.stage} "
                        f"[{'#' * filled}{'.' * (30 - filled)}] {event.done}/{event.total}",
                        final=False)
         elif event.kind == "end":
-            self._line(f"[{self.index}] {event.stage:<14} {event.seconds:8.2f} s",
-                       final=True)
+            self._line(f"{step} {event.stage:<14} {event.seconds:8.2f} s", final=True)
 
     def _line(self, text: str, final: bool) -> None:
         text = self.prefix + text
@@ -115,32 +112,10 @@ class _Progress:
         self.stream.flush()
 
 
-def _prepare(args, config: BakeConfig):
-    """Scene, output folder and unwrap cache of a command, validated before any work."""
-    from baker.scene import load_scene
-    from baker.shapes import demo_scene
-
-    if args.scene is None:
-        scene = demo_scene()
-    else:
-        scene = load_scene(args.scene, config.scene.up_axis, config.scene.scale)
-    if not args.out.strip():
-        raise BakerError("-o '': the output folder is empty; name one (-o . for the "
-                         "current folder)")
-    # checked, not created: the folder appears only when a result is published
-    out = Path(args.out)
-    existing = next(p for p in (out, *out.absolute().parents) if p.exists())
-    if not existing.is_dir():
-        raise BakerError(f"{out}: cannot create the output folder ({existing} is a file); "
-                         "choose another with -o")
-    try:  # a real probe: permission bits say nothing to root or on a read-only mount
-        tempfile.TemporaryDirectory(dir=existing, prefix=".baker-probe-").cleanup()
-    except OSError:
-        raise BakerError(f"{out}: the output folder is not writable; choose another "
-                         "with -o") from None
-    cache = None if args.no_cache else Path(
-        os.environ.get("BAKER_CACHE_DIR") or Path.home() / ".cache" / "baker")
-    return scene, out, cache
+def _cache_dir(args) -> Path | None:
+    if args.no_cache:
+        return None
+    return Path(os.environ.get("BAKER_CACHE_DIR") or Path.home() / ".cache" / "baker")
 
 
 def _note_covered(report: dict, config: BakeConfig) -> None:
@@ -163,12 +138,13 @@ def _warn_about_density(report: dict, config: BakeConfig) -> None:
 
 
 def _bake(args) -> int:
-    from baker.bake import bake
+    from baker.pipeline import bake_file
 
     config = load_config(args.config, args.overrides)
-    scene, out, cache = _prepare(args, config)
+    out = Path(args.out)
     progress = None if args.quiet else _Progress(sys.stderr)
-    result = bake(scene, config, out_dir=out, cache_dir=cache, progress=progress)
+    result = bake_file(args.scene, config, out_dir=args.out, cache_dir=_cache_dir(args),
+                       progress=progress)
     report = result.report
     _warn_about_density(report, config)
     _note_covered(report, config)
@@ -185,11 +161,8 @@ def _bake(args) -> int:
 def _compare(args) -> int:
     import dataclasses
 
-    from baker.bake import bake, output_patterns
-    from baker.compare import (comparison_patterns, compare_bakes, format_table,
-                               write_comparison)
+    from baker.compare import compare_file, format_table
     from baker.config import ShadingOptions
-    from baker.publish import refuse_foreign_outputs
 
     config = load_config(args.config, args.overrides)
     if args.against_config or args.against_overrides:
@@ -197,26 +170,17 @@ def _compare(args) -> int:
                               args.overrides + args.against_overrides)
     else:
         against = dataclasses.replace(config, shading=ShadingOptions(method="embree"))
-    for section in ("scene", "atlas"):
-        if getattr(config, section) != getattr(against, section):
-            raise ConfigError(f"compare: the two bakes differ in '{section}' settings, so their "
-                              "texels would differ; compare bakes of one scene and atlas")
-    scene, out, cache = _prepare(args, config)
-    labels = (config.shading.method, against.shading.method)
-    if labels[0] == labels[1]:
-        labels = ("a", "b")
-    # every output of both bakes and of the comparison, checked before any work
-    refuse_foreign_outputs(out, f"{scene.name}.compare", comparison_patterns(scene.name))
-    for label in labels:
-        refuse_foreign_outputs(out / label, scene.name, output_patterns(scene.name))
-    results = []
-    for label, cfg in zip(labels, (config, against)):
-        progress = None if args.quiet else _Progress(sys.stderr, prefix=f"{label}: ")
-        results.append(bake(scene, cfg, out_dir=out / label, cache_dir=cache,
-                            progress=progress))
-        _warn_about_density(results[-1].report, cfg)
-    summary = write_comparison(*results, compare_bakes(*results, labels), out)
+    lines = {}
+
+    def progress(label, event):
+        lines.setdefault(label, _Progress(sys.stderr, prefix=f"{label}: "))(event)
+
+    summary = compare_file(args.scene, config, against, args.out, cache_dir=_cache_dir(args),
+                           progress=None if args.quiet else progress)
+    for report, cfg in zip(summary["reports"], (config, against)):
+        _warn_about_density(report, cfg)
     if not args.quiet:
+        out = Path(args.out)
         print(format_table(summary))
         for name in [*summary["files"]["exr"], *summary["files"]["png"],
                      summary["files"]["report"]]:

@@ -10,9 +10,9 @@ from conftest import DATA, village_scene
 from test_cli import run
 
 from baker import shapes
-from baker.bake import bake
+from baker.pipeline import bake
 from baker.compare import compare_bakes, format_table
-from baker.config import apply_overrides, config_from_dict
+from baker.config import config_from_overrides
 from baker.images import read_exr
 from baker.scene import Scene
 
@@ -23,7 +23,7 @@ def village() -> Scene:
 
 
 def _bake(scene, **settings):
-    return bake(scene, config_from_dict(apply_overrides({}, settings)))
+    return bake(scene, config_from_overrides(settings))
 
 
 def test_hybrid_fixes_the_covered_texels_of_the_village(village):

@@ -7,13 +7,13 @@ import pytest
 from conftest import bake_instances, world_positions
 
 from baker import shapes
-from baker.bake import bake
-from baker.config import apply_overrides, config_from_dict
+from baker.pipeline import bake
+from baker.config import config_from_overrides
 from baker.scene import MeshInstance
 
 
 def _bake(scene, **settings):
-    return bake(scene, config_from_dict(apply_overrides({}, settings)))
+    return bake(scene, config_from_overrides(settings))
 
 
 def _translation(x, y, z):
@@ -139,7 +139,7 @@ def test_tower_of_aspect_1000():
 def test_grazing_horizon_near_zero():
     """A 5 cm kerb seen from 5-20 m: elevations of 0.15-0.6 degrees, which hide
     1e-4 to 6e-6 of the sky; the hidden part is resolved to 15%."""
-    from test_closed_form import wall_reference
+    from baker.closed_form import wall_reference
 
     kerb = shapes.box("kerb", (-0.2, -300, 0), (0.0, 300, 0.05))
     ground = shapes.plane("ground", 20, 20, center=(12, 0, 0))
@@ -156,7 +156,7 @@ def test_grazing_horizon_near_ninety_degrees():
     """Floor of a well 2 m wide and 100 m deep: the rim at 89 degrees all round,
     4e-4 of the sky left; resolved to 10% (the rim's cells sit up to half a 5 cm
     cell nearer)."""
-    from test_closed_form import pit_reference
+    from baker.closed_form import pit_reference
 
     well = shapes.pit_rim("well", radius=1.0, depth=100.0, outer=6.0)
     result = bake_instances([well], directions=64, cell_size=0.05, texels_per_unit=8)

@@ -111,7 +111,7 @@ def test_receiver_offset_is_slope_scaled():
 
 def test_hierarchical_equals_brute_on_delft(delft_path):
     """The real scene: texels of a default bake, a spread subset for the brute force."""
-    from baker.bake import bake
+    from baker.pipeline import bake
     from baker.scene import load_scene
 
     result = bake(load_scene(delft_path))

@@ -12,7 +12,7 @@ import pytest
 
 from baker import shapes
 from baker.atomic import atomic_path
-from baker.bake import bake
+from baker.pipeline import bake
 from baker.config import config_from_dict
 from baker.images import read_exr
 

@@ -1,0 +1,300 @@
+"""The bake: a declared sequence of named, timed stages.
+
+    stage            adds                              runs for
+    unwrap           atlas                             every bake
+    rasterise        texels, per-face arrays           every bake
+    covered          covered, searched/traced texels   every bake
+    height buffer    buffer                            horizon, hybrid
+    search           visibility of searched texels     horizon, hybrid
+    rays             visibility of traced texels       embree, hybrid (covered texels)
+    dilate           atlas pages                       every bake
+    export           EXR pages and GLB                 bakes with an output folder
+
+(:data:`STAGES`; the stage functions are in :mod:`baker.stages`.)  Two
+entries run it: :func:`bake` for a :class:`~baker.scene.Scene` in memory and
+:func:`bake_file` for a scene file, which is what the command line and a
+batch worker call.  Neither has global state or prints: progress goes to an
+optional callback as :class:`StageEvent` objects, "stage k of n" plus the
+stage's own progress, and a ``cancel`` check runs between stages and as long
+stages advance.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numba
+import numpy as np
+
+from . import stages
+from .config import BakeConfig, SceneOptions
+from .errors import BakeCancelled, BakerError
+from .export import output_patterns, write_outputs, write_report
+from .heightbuffer import HeightBuffer
+from .publish import Publication, refuse_foreign_outputs
+from .raster import Texels
+from .report import bake_report
+from .scene import Scene
+from .unwrap import Atlas
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One step of the bake: ``run(work, advance) -> additions``, when ``applies(config)``."""
+
+    name: str
+    run: Callable
+    applies: Callable[[BakeConfig], bool] = lambda config: True
+
+
+def _searches(config: BakeConfig) -> bool:
+    return config.shading.method in ("horizon", "hybrid")
+
+
+def _traces(config: BakeConfig) -> bool:
+    return config.shading.method in ("embree", "hybrid")
+
+
+#: every stage in order; export is added when the bake has an output folder
+STAGES = (
+    Stage("unwrap", stages.unwrap_atlas),
+    Stage("rasterise", stages.rasterise),
+    Stage("covered", stages.find_covered),
+    Stage("height buffer", stages.height_buffer, _searches),
+    Stage("search", stages.search, _searches),
+    Stage("rays", stages.trace, _traces),
+    Stage("dilate", stages.dilate),
+)
+
+
+@dataclass
+class StageEvent:
+    """Progress of stage ``index`` (1-based) of ``count``: ``kind`` is 'start',
+    'progress' (``done`` of ``total``) or 'end' (after ``seconds``)."""
+
+    stage: str
+    kind: str
+    done: int = 0
+    total: int = 0
+    seconds: float = 0.0
+    index: int = 0
+    count: int = 0
+
+
+ProgressCallback = Callable[[StageEvent], None]
+
+
+@dataclass
+class BakeResult:
+    """Everything a bake produced.
+
+    Attributes
+    ----------
+    texels : Texels
+        The baked texels (flat arrays, positions relative to ``centre``).
+    centre : (3,) float64
+        World position the texel positions are relative to.
+    channels : dict of str -> (N,) float64
+        Per-texel result channels; ``"visibility"`` is the sky visibility in
+        [0, 1] (before the sky colour).
+    covered : (N,) bool
+        Texels with geometry straight above them (eaves, arches, undersides).
+    inside : (N,) bool
+        Texels the ray bake found inside geometry; their value is dilated in.
+    instance : (N,) int
+        Index of each texel's mesh instance in ``scene.instances``.
+    atlas_pages : dict of str -> array
+        Dilated atlas pages: ``"lightmap"`` (P, H, W, 4) float32 RGBA (RGB =
+        visibility x sky colour, A = coverage, what the EXR holds) and one
+        (P, H, W) float32 page per channel.
+    report : dict
+        The content of ``<stem>.bake.json`` (:func:`baker.report.bake_report`).
+    """
+
+    scene: Scene
+    config: BakeConfig
+    atlas: Atlas
+    texels: Texels
+    centre: np.ndarray
+    buffer: HeightBuffer | None
+    channels: dict[str, np.ndarray]
+    covered: np.ndarray
+    inside: np.ndarray
+    instance: np.ndarray
+    atlas_pages: dict[str, np.ndarray]
+    report: dict = field(default_factory=dict)
+
+    @property
+    def visibility(self) -> np.ndarray:
+        """(N,) float64 sky visibility per texel."""
+        return self.channels["visibility"]
+
+    @property
+    def pages(self) -> np.ndarray:
+        """(P, H, W, 4) float32 RGBA lightmap pages, as written to the EXRs."""
+        return self.atlas_pages["lightmap"]
+
+    @property
+    def page_visibility(self) -> np.ndarray:
+        """(P, H, W) float32 dilated visibility (the glTF's occlusion PNG)."""
+        return self.atlas_pages["visibility"]
+
+
+def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | None = None,
+         cache_dir: str | Path | None = None, progress: ProgressCallback | None = None,
+         cancel: Callable[[], bool] | None = None, threads: int | None = None) -> BakeResult:
+    """Bake the sky-visibility lightmap of a scene in memory.
+
+    Parameters
+    ----------
+    scene : Scene
+        Already in the internal frame (z up, metres): the ``scene`` settings
+        (up axis, scale) apply when a file is read (:func:`bake_file`,
+        :func:`baker.scene.load_scene`), so ``config.scene`` must match what
+        the scene was read with.
+    config : BakeConfig, optional
+        Defaults to ``BakeConfig()``.
+    out_dir : path-like, optional
+        When given, the export stage writes ``<stem>.lightmap.<page>.exr``,
+        ``<stem>.glb`` and ``<stem>.bake.json`` there, all at once
+        (:mod:`baker.publish`); names held by files baker did not write are
+        refused before any work.
+    cache_dir : path-like, optional
+        Unwrap cache folder; None disables caching.
+    progress : callable, optional
+        Receives a :class:`StageEvent` at the start and end of each stage
+        and as long stages advance.
+    cancel : callable, optional
+        Returns True to stop the bake; checked between stages and as long
+        stages advance.  A cancelled bake raises :class:`BakeCancelled` and
+        writes nothing.
+    threads : int, optional
+        Threads for the numba kernels and Embree; None uses every core.
+    """
+    config = config or BakeConfig()
+    read_with = scene.read_with or SceneOptions()
+    if read_with != config.scene:
+        raise BakerError(f"{scene.name}: the scene was read with {read_with}, but the "
+                         f"config says {config.scene}; read it with the config's "
+                         "scene settings (bake_file does)")
+    world = [inst.world_vertices() for inst in scene.instances]
+    points = np.concatenate(world)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    stages.check_memory(scene, world, lo, hi, config)
+    if out_dir is not None:
+        refuse_foreign_outputs(out_dir, scene.name, output_patterns(scene.name))
+    work = stages.Work(scene=scene, config=config,
+                       cache_dir=None if cache_dir is None else Path(cache_dir),
+                       threads=threads, world=world, lo=lo, hi=hi,
+                       centre=(lo + hi) / 2)  # all later geometry is relative to this
+    plan = [stage for stage in STAGES if stage.applies(config)]
+    count = len(plan) + (out_dir is not None)
+    runner = _Runner(progress, cancel, count)
+    with _numba_threads(threads):
+        for stage in plan:
+            vars(work).update(runner.run(stage.name, lambda advance: stage.run(work, advance)))
+    result = BakeResult(scene=scene, config=config, atlas=work.atlas, texels=work.texels,
+                        centre=work.centre, buffer=work.buffer, channels=work.channels,
+                        covered=work.covered, inside=work.inside,
+                        instance=work.face_instance[work.texels.face],
+                        atlas_pages=work.pages)
+    if out_dir is None:
+        result.report = bake_report(result, work, runner.seconds)
+        return result
+    with Publication(out_dir, scene.name) as publication:
+        files = runner.run("export", lambda advance: write_outputs(result, publication))
+        result.report = bake_report(result, work, runner.seconds, files)
+        write_report(publication, result.report)
+        publication.commit()
+    return result
+
+
+def bake_file(path: str | Path | None, config: BakeConfig | None = None,
+              out_dir: str | Path | None = None, **options) -> BakeResult:
+    """Bake a scene file (the built-in demo when ``path`` is None).
+
+    What the command line does for one scene: reads it with the config's
+    scene settings, checks the output folder before any work, bakes and
+    publishes.  ``options`` are those of :func:`bake`.
+    """
+    from .scene import load_scene
+    from .shapes import demo_scene
+
+    config = config or BakeConfig()
+    scene = demo_scene() if path is None else load_scene(path, config.scene.up_axis,
+                                                         config.scene.scale)
+    if out_dir is not None:
+        check_output_folder(out_dir)
+    return bake(scene, config, out_dir=out_dir, **options)
+
+
+def check_output_folder(out_dir: str | Path) -> None:
+    """Refuse an output folder that cannot be created or written, before any work.
+
+    The folder is checked, not created: it appears when a result is published.
+    """
+    import tempfile
+
+    out = Path(out_dir)
+    if not str(out_dir).strip():
+        raise BakerError("-o '': the output folder is empty; name one (-o . for the "
+                         "current folder)")
+    existing = next(p for p in (out, *out.absolute().parents) if p.exists())
+    if not existing.is_dir():
+        raise BakerError(f"{out}: cannot create the output folder ({existing} is a file); "
+                         "choose another with -o")
+    try:  # a real probe: permission bits say nothing to root or on a read-only mount
+        tempfile.TemporaryDirectory(dir=existing, prefix=".baker-probe-").cleanup()
+    except OSError:
+        raise BakerError(f"{out}: the output folder is not writable; choose another "
+                         "with -o") from None
+
+
+class _Runner:
+    """Runs stages one after another: times them, reports progress, checks for cancel."""
+
+    def __init__(self, callback: ProgressCallback | None, cancel, count: int):
+        self.callback = callback or (lambda event: None)
+        self.cancel = cancel or (lambda: False)
+        self.count = count
+        self.seconds: dict[str, float] = {}
+
+    def run(self, name: str, body):
+        self._check(name)
+        index = len(self.seconds) + 1
+
+        def advance(done, total):
+            self._check(name)
+            self.callback(StageEvent(name, "progress", done, total, index=index,
+                                     count=self.count))
+
+        self.callback(StageEvent(name, "start", index=index, count=self.count))
+        start = time.perf_counter()
+        added = body(advance)
+        self.seconds[name] = time.perf_counter() - start
+        self.callback(StageEvent(name, "end", seconds=self.seconds[name], index=index,
+                                 count=self.count))
+        return added
+
+    def _check(self, name: str) -> None:
+        if self.cancel():
+            raise BakeCancelled(f"cancelled at stage '{name}'")
+
+
+@contextlib.contextmanager
+def _numba_threads(threads: int | None):
+    """Limit numba's parallel kernels to ``threads`` in this thread (numba's setting
+    is per calling thread), restoring the previous count after."""
+    if threads is None:
+        yield
+        return
+    previous = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(previous)

@@ -1,0 +1,262 @@
+"""The stages of a bake, each a function from what earlier stages produced to what it adds.
+
+Every stage takes the :class:`Work` so far and an ``advance(done, total)``
+callback for its own progress, and returns a dict of the attributes it adds
+to the work.  :mod:`baker.pipeline` declares their order and runs them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .config import BakeConfig
+from .dilate import dilate_charts
+from .errors import BakerError
+from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
+from .horizon import texel_sky_visibility
+from .raster import Texels, rasterize_atlas
+from .rays import RayScene, surface_epsilon
+from .raysky import ray_sky_visibility
+from .scene import Scene
+from .unwrap import Atlas, unwrap
+
+#: empty cells kept around the scene in the height buffer (more than any receiver offset)
+BUFFER_MARGIN_CELLS = 4
+
+#: bytes per atlas texel while baking: raster scratch (face, distance, weights),
+#: the RGBA pages, the dilation copies and the chart ids
+BYTES_PER_ATLAS_TEXEL = 8 + 8 + 24 + 3 * 16 + 2 * 8
+
+
+@dataclass
+class Work:
+    """What the stages of one bake have produced so far.
+
+    The first three groups are set before the first stage; each stage adds
+    the attributes it names in its docstring.
+    """
+
+    scene: Scene
+    config: BakeConfig
+    cache_dir: Path | None
+    threads: int | None
+    #: (V, 3) world vertices per instance, and their bounds (float64, metres)
+    world: list[np.ndarray]
+    lo: np.ndarray
+    hi: np.ndarray
+    #: world position all later geometry is relative to
+    centre: np.ndarray
+    atlas: Atlas | None = None
+    corners: np.ndarray | None = None
+    face_cross: np.ndarray | None = None
+    face_chart: np.ndarray | None = None
+    face_instance: np.ndarray | None = None
+    texels: Texels | None = None
+    texel_ids: np.ndarray | None = None
+    texel_density: float = 0.0
+    ray_scene: RayScene | None = None
+    epsilon: float = 0.0
+    covered: np.ndarray | None = None
+    searched: np.ndarray | None = None
+    traced: np.ndarray | None = None
+    inside: np.ndarray | None = None
+    #: per-texel result channels, name -> (N,) float64 (today: "visibility")
+    channels: dict[str, np.ndarray] = field(default_factory=dict)
+    buffer: HeightBuffer | None = None
+    #: what each shading path did (texels, queries or rays, buffer), for the report
+    paths: dict[str, dict] = field(default_factory=dict)
+    #: dilated atlas pages: "lightmap" (P, H, W, 4) RGBA and one (P, H, W) per channel
+    pages: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def unwrap_atlas(work: Work, advance) -> dict:
+    """Adds ``atlas``: the lightmap UV layout (xatlas, cached by content)."""
+    opt = work.config.atlas
+    # in texel units and without the node's rotation and translation: the layout
+    # (and its cache entry) does not change when a scene is moved, turned or scaled
+    # together with its texel density
+    meshes = [(_unwrap_frame(inst) * opt.texels_per_unit, inst.faces)
+              for inst in work.scene.instances]
+    return {"atlas": unwrap(meshes, 1.0, opt.max_page_size, opt.padding,
+                            cache_dir=work.cache_dir)}
+
+
+def rasterise(work: Work, advance) -> dict:
+    """Adds ``texels`` (world position and normal of every covered texel), their ids,
+    the per-face arrays (``corners``, ``face_cross``, ``face_chart``,
+    ``face_instance``) and the ``texel_density`` achieved."""
+    atlas = work.atlas
+    corners, face_cross, corner_normals, face_page, face_chart, face_instance = \
+        _atlas_faces(work.scene, work.world, atlas, work.centre)
+    face_uv = np.concatenate([uv.uv[uv.faces] for uv in atlas.meshes])
+    texels = rasterize_atlas(face_uv, face_page, corners, corner_normals, atlas.pages,
+                             atlas.width, atlas.height)
+    if len(texels) == 0:
+        raise BakerError(f"{work.scene.name}: no lightmap texel is covered by geometry; "
+                         "raise atlas.texels_per_unit")
+    texel_ids = (texels.page.astype(np.int64) * atlas.height + texels.y) * atlas.width + texels.x
+    return {"corners": corners, "face_cross": face_cross, "face_chart": face_chart,
+            "face_instance": face_instance, "texels": texels, "texel_ids": texel_ids,
+            "texel_density": _texel_density(face_uv * [atlas.width, atlas.height], face_cross)}
+
+
+def find_covered(work: Work, advance) -> dict:
+    """Adds ``covered`` (geometry straight above the texel, by an upward ray), which
+    texels are ``searched`` and ``traced``, the ``ray_scene``, and the result
+    channels and ``inside`` flags, zeroed for the shading stages to fill."""
+    texels, method = work.texels, work.config.shading.method
+    extent = float(np.linalg.norm(work.hi - work.lo))
+    epsilon = surface_epsilon(extent, 1.0 / work.config.atlas.texels_per_unit)
+    ray_scene = RayScene(work.corners, threads=work.threads)
+    covered = ray_scene.occluded(texels.position + texels.normal * epsilon,
+                                 np.broadcast_to([0.0, 0.0, 1.0], texels.position.shape))
+    searched = ~covered if method == "hybrid" else np.full(len(texels), method == "horizon")
+    return {"epsilon": epsilon, "ray_scene": ray_scene, "covered": covered,
+            "searched": searched, "traced": ~searched,
+            "inside": np.zeros(len(texels), bool),
+            "channels": {"visibility": np.zeros(len(texels))}}
+
+
+def height_buffer(work: Work, advance) -> dict:
+    """Adds ``buffer``: the max-height buffer and its pyramid, its cell chosen
+    within the memory bound."""
+    opt = work.config.horizon
+    lo, hi = work.lo - work.centre, work.hi - work.centre
+    cell = opt.cell_size or 1.0 / work.config.atlas.texels_per_unit
+    max_cells = opt.max_buffer_mb * 2**20 / BYTES_PER_CELL
+    origin, shape = buffer_grid(lo[:2], hi[:2], cell, BUFFER_MARGIN_CELLS)
+    capped = shape[0] * shape[1] > max_cells
+    while shape[0] * shape[1] > max_cells:
+        cell *= max(1.01, np.sqrt(shape[0] * shape[1] / max_cells))
+        origin, shape = buffer_grid(lo[:2], hi[:2], cell, BUFFER_MARGIN_CELLS)
+    buffer = build_height_buffer(work.corners, origin, cell, shape)
+    info = {"cell_size": cell, "rows": shape[0], "columns": shape[1],
+            "levels": len(buffer.levels), "megabytes": round(buffer.nbytes / 2**20, 3),
+            "max_megabytes": opt.max_buffer_mb, "capped_by_memory_bound": bool(capped)}
+    return {"buffer": buffer, "paths": {**work.paths, "horizon": {"height_buffer": info}}}
+
+
+def search(work: Work, advance) -> dict:
+    """Fills the ``visibility`` channel of the searched texels by the horizon search."""
+    texels, opt, index = work.texels, work.config.horizon, np.flatnonzero(work.searched)
+    work.channels["visibility"][index] = texel_sky_visibility(
+        work.buffer, texels.position[index], texels.normal[index], texels.face_normal[index],
+        work.texel_ids[index], opt.directions, opt.search, work.config.sky.weighting,
+        progress=advance)
+    path = dict(work.paths["horizon"], texels=len(index), queries=len(index) * opt.directions)
+    return {"paths": {**work.paths, "horizon": path}}
+
+
+def trace(work: Work, advance) -> dict:
+    """Fills the ``visibility`` channel and ``inside`` flags of the traced texels by rays."""
+    index = np.flatnonzero(work.traced)
+    if len(index) == 0:
+        return {}
+    texels, opt = work.texels, work.config.rays
+    found = ray_sky_visibility(
+        work.ray_scene, work.face_cross, texels.position[index], texels.normal[index],
+        work.texel_ids[index], opt.samples, work.config.sky.weighting, opt.max_distance,
+        opt.seed, work.epsilon, progress=advance)
+    work.channels["visibility"][index] = found.visibility
+    work.inside[index] = found.inside
+    path = {"texels": len(index), "rays": found.rays, "inside_geometry": int(found.inside.sum())}
+    return {"paths": {**work.paths, "rays": path}}
+
+
+def dilate(work: Work, advance) -> dict:
+    """Adds ``pages``: the channels on atlas pages, dilated into the padding and over
+    texels inside geometry (which then take the dilated value)."""
+    texels, atlas, inside = work.texels, work.atlas, work.inside
+    shape = (atlas.pages, atlas.height, atlas.width)
+    where = (texels.page, texels.y, texels.x)
+    names = list(work.channels)
+    visibility = work.channels["visibility"]
+    # the lightmap's RGB and every channel, dilated together
+    values = np.zeros(shape + (3 + len(names),), np.float32)
+    values[where + (slice(0, 3),)] = visibility[:, None] * np.asarray(work.config.sky.sky_color)
+    for c, name in enumerate(names):
+        values[where + (3 + c,)] = work.channels[name]
+    charts = np.full(shape, -1, np.int64)
+    charts[where] = work.face_chart[texels.face]
+    holes = np.zeros(shape, bool)
+    holes[texels.page[inside], texels.y[inside], texels.x[inside]] = True
+    values, _ = dilate_charts(values, charts, work.config.atlas.padding, holes=holes)
+    pages = {name: values[..., 3 + c].copy() for c, name in enumerate(names)}
+    for name in names:
+        work.channels[name][inside] = pages[name][texels.page[inside], texels.y[inside],
+                                                  texels.x[inside]]
+    lightmap = values[..., :4]
+    lightmap[..., 3] = 0.0
+    lightmap[where + (3,)] = 1.0  # A = coverage
+    return {"pages": {"lightmap": lightmap, **pages}}
+
+
+def check_memory(scene: Scene, world: list[np.ndarray], lo: np.ndarray, hi: np.ndarray,
+                 config: BakeConfig) -> None:
+    """Refuse, before any work, a bake whose atlas or height buffer would not fit its bound."""
+    area = sum(np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum() / 2
+               for t in (v[inst.faces] for v, inst in zip(world, scene.instances)))
+    # xatlas packs at better than 50% (Godot and our scenes: 80-90%)
+    texels = 2.0 * area * config.atlas.texels_per_unit**2
+    need = texels * BYTES_PER_ATLAS_TEXEL / 2**20
+    if need > config.atlas.max_memory_mb:
+        raise BakerError(
+            f"{scene.name}: the lightmap atlas would need about {need:,.0f} MiB "
+            f"({texels / 1e6:,.1f} M texels for {area:,.0f} m2 at "
+            f"{config.atlas.texels_per_unit:g} texels per metre), over "
+            f"atlas.max_memory_mb = {config.atlas.max_memory_mb:g}; lower "
+            "atlas.texels_per_unit or raise atlas.max_memory_mb")
+    opt = config.horizon
+    if opt.cell_size is not None and config.shading.method != "embree":
+        _, (rows, cols) = buffer_grid(lo[:2], hi[:2], opt.cell_size, BUFFER_MARGIN_CELLS)
+        need = rows * cols * BYTES_PER_CELL / 2**20
+        if need > opt.max_buffer_mb:
+            raise BakerError(
+                f"{scene.name}: a height buffer of {cols} x {rows} cells of "
+                f"{opt.cell_size:g} m would need {need:,.0f} MiB, over horizon.max_buffer_mb = "
+                f"{opt.max_buffer_mb:g}; raise horizon.cell_size, set it to null (the cell "
+                "then grows to fit), or raise horizon.max_buffer_mb")
+
+
+def _unwrap_frame(inst) -> np.ndarray:
+    """(V, 3) mesh-local vertices stretched as the node stretches them, unrotated, metres.
+
+    The symmetric factor S of the polar decomposition to_world = R S keeps
+    every length and area of the placed mesh and drops its rotation.
+    """
+    u, sigma, vt = np.linalg.svd(inst.to_world[:3, :3])
+    return inst.vertices @ (vt.T * sigma @ vt).T
+
+
+def _atlas_faces(scene: Scene, world: list[np.ndarray], atlas: Atlas, centre: np.ndarray):
+    """Per-face arrays over all instances in the atlas's vertex layout.
+
+    Returns corners (F, 3, 3) relative to ``centre``, their cross products
+    (F, 3) (twice the area along the geometric normal), corner normals
+    (F, 3, 3) to interpolate, and the page, chart and instance of each face.
+    """
+    corners, normals, pages, charts, owner = [], [], [], [], []
+    for index, (inst, verts, uv) in enumerate(zip(scene.instances, world, atlas.meshes)):
+        corners.append((verts[uv.source_vertex] - centre)[uv.faces])
+        vertex_normals = inst.world_normals()
+        # without normals of its own a mesh is shaded flat (zeros: the face normal)
+        normals.append(np.zeros((len(uv.faces), 3, 3)) if vertex_normals is None
+                       else vertex_normals[uv.source_vertex][uv.faces])
+        pages.append(uv.page[uv.faces[:, 0]])
+        charts.append(uv.chart[uv.faces[:, 0]])
+        owner.append(np.full(len(uv.faces), index))
+    corners = np.concatenate(corners)
+    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    return (corners, cross, np.concatenate(normals), np.concatenate(pages),
+            np.concatenate(charts), np.concatenate(owner))
+
+
+def _texel_density(face_uv_px: np.ndarray, face_cross: np.ndarray) -> float:
+    """Texels per metre the atlas achieved: xatlas shrinks charts that overflow a page."""
+    u1, u2 = face_uv_px[:, 1] - face_uv_px[:, 0], face_uv_px[:, 2] - face_uv_px[:, 0]
+    texel_area = np.abs(u1[:, 0] * u2[:, 1] - u1[:, 1] * u2[:, 0]).sum()
+    world_area = np.linalg.norm(face_cross, axis=1).sum()
+    return float(np.sqrt(texel_area / world_area)) if world_area > 0 else 0.0
