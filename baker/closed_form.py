@@ -101,7 +101,7 @@ CASES = {
         exact=lambda p, w: np.full(len(p), 0.5), horizon_max_error=2e-3, min_texels=1000),
     "long_wall": Case(
         build=lambda: [shapes.box("wall", (-0.2, -200, 0), (0.0, 200, H_WALL)),
-                       shapes.plane("ground", 30, 40, center=(15, 0, 0))],
+                       shapes.plane("ground", 30, 40, centre=(15, 0, 0))],
         select=lambda r, p: _ground(r, p) & (p[:, 0] > 2) & (p[:, 0] < 28) & (np.abs(p[:, 1]) < 15),
         exact=lambda p, w: wall_reference(p[:, 0], H_WALL, w),
         horizon_max_error=0.01, horizon_max_bias=0.002, settings={"cell_size": 0.125},

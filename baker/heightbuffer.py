@@ -97,7 +97,7 @@ def build_height_buffer(triangles: np.ndarray, origin: np.ndarray, cell_size: fl
     shape : (rows, columns)
     """
     heights = np.full(shape, -np.inf, np.float32)
-    _rasterize_heights(np.ascontiguousarray(triangles, np.float64), float(origin[0]),
+    _rasterise_heights(np.ascontiguousarray(triangles, np.float64), float(origin[0]),
                        float(origin[1]), float(cell_size), heights)
     return HeightBuffer(origin=np.asarray(origin, np.float64), cell_size=float(cell_size),
                         levels=max_pyramid(heights))
@@ -117,7 +117,7 @@ def max_pyramid(level0: np.ndarray) -> list[np.ndarray]:
 
 
 @numba.njit(cache=True)
-def _rasterize_heights(tri, ox, oy, cell, heights):
+def _rasterise_heights(tri, ox, oy, cell, heights):
     rows, cols = heights.shape
     for f in range(tri.shape[0]):
         ax, ay, az = tri[f, 0, 0] - ox, tri[f, 0, 1] - oy, tri[f, 0, 2]

@@ -57,7 +57,7 @@ class Texels:
         return len(self.page)
 
 
-def rasterize_atlas(uv: np.ndarray, face_page: np.ndarray, corners: np.ndarray,
+def rasterise_atlas(uv: np.ndarray, face_page: np.ndarray, corners: np.ndarray,
                     corner_normals: np.ndarray, pages: int, width: int, height: int) -> Texels:
     """Rasterise all triangles into the atlas pages.
 
@@ -78,7 +78,7 @@ def rasterize_atlas(uv: np.ndarray, face_page: np.ndarray, corners: np.ndarray,
     face_of = np.full((pages, height, width), -1, np.int64)
     dist = np.full((pages, height, width), np.inf, np.float64)
     weights = np.zeros((pages, height, width, 3), np.float64)
-    degenerate = _rasterize(uv_px, np.ascontiguousarray(face_page, np.int64), face_of, dist,
+    degenerate = _rasterise(uv_px, np.ascontiguousarray(face_page, np.int64), face_of, dist,
                             weights)
     page, y, x = np.nonzero(face_of >= 0)
     face = face_of[page, y, x]
@@ -103,7 +103,7 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _rasterize(uv_px, face_page, face_of, dist, weights):
+def _rasterise(uv_px, face_page, face_of, dist, weights):
     pages, height, width = face_of.shape
     degenerate = 0
     for f in range(uv_px.shape[0]):

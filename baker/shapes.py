@@ -30,14 +30,14 @@ def _quads(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return vertices, faces, np.repeat(n, 4, axis=0)
 
 
-def plane(name: str, size_x: float, size_y: float, center=(0.0, 0.0, 0.0),
+def plane(name: str, size_x: float, size_y: float, centre=(0.0, 0.0, 0.0),
           tilt: float = 0.0) -> MeshInstance:
     """Rectangle facing +z, optionally tilted by ``tilt`` radians about the x axis."""
     hx, hy = size_x / 2, size_y / 2
     corners = np.array([[[-hx, -hy, 0], [hx, -hy, 0], [hx, hy, 0], [-hx, hy, 0]]], float)
     c, s = np.cos(tilt), np.sin(tilt)
     rot = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-    corners = corners @ rot.T + np.asarray(center, float)
+    corners = corners @ rot.T + np.asarray(centre, float)
     return _instance(name, *_quads(corners))
 
 
@@ -134,5 +134,5 @@ def village_scene(folder) -> Scene:
                  for inst in load_scene(path).instances]
     lo, hi = Scene(instances).bounds()
     centre, size = (lo + hi) / 2, 2 * (hi - lo)[:2].max()
-    ground = plane("ground", size, size, center=(centre[0], centre[1], lo[2]))
+    ground = plane("ground", size, size, centre=(centre[0], centre[1], lo[2]))
     return Scene(instances=instances + [ground], name="village")

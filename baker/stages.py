@@ -17,7 +17,7 @@ from .dilate import dilate_charts
 from .errors import BakerError
 from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
 from .horizon import texel_sky_visibility
-from .raster import Texels, rasterize_atlas
+from .raster import Texels, rasterise_atlas
 from .rays import RayScene, surface_epsilon
 from .raysky import ray_sky_visibility
 from .scene import Scene
@@ -92,7 +92,7 @@ def rasterise(work: Work, advance) -> dict:
     corners, face_cross, corner_normals, face_page, face_chart, face_instance = \
         _atlas_faces(work.scene, work.world, atlas, work.centre)
     face_uv = np.concatenate([uv.uv[uv.faces] for uv in atlas.meshes])
-    texels = rasterize_atlas(face_uv, face_page, corners, corner_normals, atlas.pages,
+    texels = rasterise_atlas(face_uv, face_page, corners, corner_normals, atlas.pages,
                              atlas.width, atlas.height)
     if len(texels) == 0:
         raise BakerError(f"{work.scene.name}: no lightmap texel is covered by geometry; "

@@ -70,9 +70,10 @@ def unwrap(meshes: list[tuple[np.ndarray, np.ndarray]], texels_per_unit: float,
     Parameters
     ----------
     meshes : list of (vertices (V, 3) float, faces (F, 3) int)
-        World-space geometry in metres, one entry per mesh instance.
+        Geometry of each mesh instance, in any length unit (the bake passes
+        texel units: metres times texels per metre).
     texels_per_unit : float
-        Lightmap texels per metre.
+        Lightmap texels per unit of ``meshes`` (the bake passes 1).
     max_page_size : int
         Largest page side in texels; a scene that does not fit one page gets
         several pages of exactly this size.

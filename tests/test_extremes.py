@@ -98,7 +98,7 @@ def test_vertical_only_geometry_sees_half_the_sky(method):
     the sector rule's error where a sector straddles the wall's plane, 1e-3 at
     64 directions.
     """
-    wall = shapes.plane("fence", 10, 4, center=(0, 0, 2), tilt=np.pi / 2)
+    wall = shapes.plane("fence", 10, 4, centre=(0, 0, 2), tilt=np.pi / 2)
     result = bake_instances([wall], method=method, samples=64, directions=64)
     assert np.abs(result.texels.normal[:, 2]).max() < 1e-9
     np.testing.assert_allclose(result.visibility, 0.5, atol=1e-6 if method == "embree" else 1e-3)
@@ -106,7 +106,7 @@ def test_vertical_only_geometry_sees_half_the_sky(method):
 
 @pytest.mark.parametrize("method", ["horizon", "embree"])
 def test_downward_faces_see_no_sky(method):
-    ceiling = shapes.plane("ceiling", 10, 10, center=(0, 0, 3), tilt=np.pi)
+    ceiling = shapes.plane("ceiling", 10, 10, centre=(0, 0, 3), tilt=np.pi)
     result = bake_instances([ceiling], method=method, samples=16)
     assert (result.texels.normal[:, 2] < -0.999).all()
     np.testing.assert_array_equal(result.visibility, 0.0)
@@ -142,7 +142,7 @@ def test_grazing_horizon_near_zero():
     from baker.closed_form import wall_reference
 
     kerb = shapes.box("kerb", (-0.2, -300, 0), (0.0, 300, 0.05))
-    ground = shapes.plane("ground", 20, 20, center=(12, 0, 0))
+    ground = shapes.plane("ground", 20, 20, centre=(12, 0, 0))
     result = bake_instances([kerb, ground], directions=64, cell_size=0.125)
     pos = world_positions(result)
     sel = (result.texels.normal[:, 2] > 0.99) & (np.abs(pos[:, 2]) < 1e-9) & (pos[:, 0] > 5) \

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baker.raster import EDGE_INSET, rasterize_atlas
+from baker.raster import EDGE_INSET, rasterise_atlas
 
 
 def _square(size_texels, page_size, offset=2.0):
@@ -18,7 +18,7 @@ def _square(size_texels, page_size, offset=2.0):
 
 def test_exact_square_covers_its_texels_with_centre_samples():
     uv, world, normals = _square(8, 16)
-    tex = rasterize_atlas(uv, np.zeros(2, int), world, normals, 1, 16, 16)
+    tex = rasterise_atlas(uv, np.zeros(2, int), world, normals, 1, 16, 16)
     assert len(tex) == 64 and tex.centre_inside.all()
     # each texel's world position is its centre, but for centres on the shared
     # diagonal edge, which move inside their triangle by EDGE_INSET of its size
@@ -33,7 +33,7 @@ def test_exact_square_covers_its_texels_with_centre_samples():
 
 def test_partly_covered_texels_are_clamped_inside():
     uv, world, normals = _square(7.5, 16, offset=2.75)  # edges cut through texels
-    tex = rasterize_atlas(uv, np.zeros(2, int), world, normals, 1, 16, 16)
+    tex = rasterise_atlas(uv, np.zeros(2, int), world, normals, 1, 16, 16)
     assert len(tex) == 9 * 9  # every texel it shares area with, not only those with centres inside
     assert (~tex.centre_inside).sum() == 9 * 9 - 7 * 7
     lo, hi = 2.75, 2.75 + 7.5
@@ -45,13 +45,13 @@ def test_degenerate_triangles_are_counted_and_skipped():
     uv = np.concatenate([uv, [[[0.1, 0.1], [0.2, 0.2], [0.3, 0.3]]]])  # collinear
     world = np.concatenate([world, world[:1]])
     normals = np.concatenate([normals, normals[:1]])
-    tex = rasterize_atlas(uv, np.zeros(3, int), world, normals, 1, 16, 16)
+    tex = rasterise_atlas(uv, np.zeros(3, int), world, normals, 1, 16, 16)
     assert tex.degenerate_faces == 1 and len(tex) == 16
 
 
 def test_faces_go_to_their_page():
     uv, world, normals = _square(4, 8)
-    tex = rasterize_atlas(np.concatenate([uv, uv]), np.array([0, 0, 1, 1]),
+    tex = rasterise_atlas(np.concatenate([uv, uv]), np.array([0, 0, 1, 1]),
                           np.concatenate([world, world]), np.concatenate([normals, normals]),
                           2, 8, 8)
     assert (np.bincount(tex.page) == [16, 16]).all()

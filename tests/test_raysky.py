@@ -31,7 +31,7 @@ def test_solid_angle_directions_are_uniform_over_the_upper_hemisphere():
 
 def _wall_scene():
     return [shapes.box("wall", (-0.2, -50, 0), (0.0, 50, 4.0)),
-            shapes.plane("ground", 10, 20, center=(5, 0, 0))]
+            shapes.plane("ground", 10, 20, centre=(5, 0, 0))]
 
 
 def test_same_seed_same_bake_other_seed_other_noise():
