@@ -6,7 +6,8 @@ for each job of a batch file::
     scene:   {up_axis: y, scale: 1.0}
     shading: {method: horizon}
     atlas:   {texels_per_unit: 2.0, max_page_size: 2048, padding: 2, max_memory_mb: 8192}
-    horizon: {directions: 16, search: hierarchical, cell_size: null, max_buffer_mb: 512}
+    horizon: {directions: 16, search: hierarchical, cell_size: null, max_buffer_mb: 512,
+              max_gaps: 4, min_gap: null}
     rays:    {samples: 256, max_distance: null, seed: 0}
     sky:     {weighting: cosine, sky_color: [1, 1, 1]}
     output:  {exr_dtype: half}
@@ -95,6 +96,11 @@ class HorizonOptions:
         0.0, lo_open=True, optional=True, doc="height-buffer cell side in metres (null: one texel)"))
     max_buffer_mb: float = field(default=512.0, metadata=_number(
         1.0, doc="memory bound of the height buffer and its pyramid, MiB"))
+    max_gaps: int = field(default=4, metadata=_number(0, 64, integer=True, doc=(
+        "open gaps kept per height-buffer column (under crowns, eaves, bridges); "
+        "0: solid columns, the seed paper's buffer")))
+    min_gap: float | None = field(default=None, metadata=_number(
+        0.0, optional=True, doc="gaps thinner than this (metres) are filled; null: half a cell"))
 
 
 @dataclass(frozen=True)

@@ -1,14 +1,26 @@
-"""The height buffer: a top-down max-height grid of the scene and its max-mip pyramid.
+"""The height buffer: a top-down max-height grid of the scene, its max-mip pyramid,
+and the gaps of its columns (docs/method.md, "Height buffer" and "Layered
+height buffer").
 
-Cells are solid columns: a cell holds the largest height of any geometry
-over its area (conservative rasterisation, so thin walls are never missed),
-and -inf where there is nothing.  Level L of the pyramid holds the max of
-the 2x2 level-(L-1) cells below it; odd sides are padded with -inf, so a
-level-L cell always covers level-0 cells [i 2^L, (i+1) 2^L).
+A cell holds the largest height of any geometry over its area (conservative
+rasterisation, so thin walls are never missed), and -inf where there is
+nothing.  Level L of the pyramid holds the max of the 2x2 level-(L-1) cells
+below it; odd sides are padded with -inf, so a level-L cell always covers
+level-0 cells [i 2^L, (i+1) 2^L).
+
+Without layers a cell is a solid column below its top.  With layers a cell
+also lists the *gaps* of its column: open air below the top (under a tree
+crown, an eave, a bridge deck) that is connected to the open air around it.
+Every triangle over a cell is a solid slab spanning its height range over
+the cell; below the lowest slab the column is solid; the spaces between
+slabs are gaps, except those thinner than ``min_gap`` and those sealed off
+from the outside (the inside of a closed building), which are filled.  A
+height field has no gaps and costs what the plain buffer costs.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -23,7 +35,7 @@ BYTES_PER_CELL = 4 * 4 / 3
 
 @dataclass
 class HeightBuffer:
-    """Max-height grid over the horizontal plane, with its pyramid.
+    """Max-height grid over the horizontal plane, with its pyramid and column gaps.
 
     Attributes
     ----------
@@ -34,11 +46,27 @@ class HeightBuffer:
     levels : list of (H_L, W_L) float32
         ``levels[0]`` is the height buffer (row = y index, column = x index);
         ``levels[-1]`` is 1 x 1.
+    gap_start : (H_0 W_0 + 1,) int32 or None
+        Gaps of level-0 cell ``c = row * W_0 + column`` are
+        ``gaps[gap_start[c]:gap_start[c + 1]]``; None when no cell has any.
+    gaps : (G, 2) float32 or None
+        Open height intervals (bottom, top) of the columns, metres, ascending
+        within a cell, all below the cell's top.
+    layer_info : dict
+        What building the gaps found and filled (for the report).
     """
 
     origin: np.ndarray
     cell_size: float
     levels: list[np.ndarray]
+    gap_start: np.ndarray | None = None
+    gaps: np.ndarray | None = None
+    layer_info: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def layered(self) -> bool:
+        """Whether any column has a gap."""
+        return self.gaps is not None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -47,7 +75,8 @@ class HeightBuffer:
 
     @property
     def nbytes(self) -> int:
-        return sum(level.nbytes for level in self.levels)
+        layers = 0 if self.gaps is None else self.gap_start.nbytes + self.gaps.nbytes
+        return sum(level.nbytes for level in self.levels) + layers
 
     @functools.cached_property
     def flat(self):
@@ -83,8 +112,9 @@ def buffer_grid(xy_min: np.ndarray, xy_max: np.ndarray, cell_size: float,
 
 
 def build_height_buffer(triangles: np.ndarray, origin: np.ndarray, cell_size: float,
-                        shape: tuple[int, int]) -> HeightBuffer:
-    """Rasterise triangles from above into a max-height buffer and build its pyramid.
+                        shape: tuple[int, int], max_gaps: int = 0,
+                        min_gap: float | None = None) -> HeightBuffer:
+    """Rasterise triangles from above into a max-height buffer, its pyramid and gaps.
 
     Parameters
     ----------
@@ -95,29 +125,65 @@ def build_height_buffer(triangles: np.ndarray, origin: np.ndarray, cell_size: fl
     cell_size : float
         Cell side, metres.
     shape : (rows, columns)
+    max_gaps : int
+        Gaps kept per cell; 0 makes every cell a solid column (the seed
+        paper's buffer).  Where a column has more, the thinnest are filled
+        first (filling only ever hides sky), and counted in ``layer_info``.
+    min_gap : float, optional
+        Gaps thinner than this (metres) are filled; None is half a cell.
     """
+    tri = np.ascontiguousarray(triangles, np.float64)
+    ox, oy, cell = float(origin[0]), float(origin[1]), float(cell_size)
     heights = np.full(shape, -np.inf, np.float32)
-    _rasterise_heights(np.ascontiguousarray(triangles, np.float64), float(origin[0]),
-                       float(origin[1]), float(cell_size), heights)
-    return HeightBuffer(origin=np.asarray(origin, np.float64), cell_size=float(cell_size),
-                        levels=max_pyramid(heights))
+    no_slabs = np.zeros(0, np.float64)
+    counts = np.zeros(0, np.int64)
+    _triangle_slabs(tri, ox, oy, cell, heights, _TOPS, counts, counts, no_slabs, no_slabs)
+    buffer = HeightBuffer(origin=np.asarray(origin, np.float64), cell_size=cell,
+                          levels=max_pyramid(heights))
+    if max_gaps > 0:
+        buffer.gap_start, buffer.gaps, buffer.layer_info = _column_gaps(
+            tri, ox, oy, cell, heights, max_gaps, 0.5 * cell if min_gap is None else min_gap)
+    return buffer
 
 
-def max_pyramid(level0: np.ndarray) -> list[np.ndarray]:
-    """Max-mip pyramid of a 2-D float32 array, down to 1 x 1."""
-    levels = [np.ascontiguousarray(level0, np.float32)]
-    while levels[-1].shape != (1, 1):
-        a = levels[-1]
-        rows, cols = a.shape
-        padded = np.full((rows + rows % 2, cols + cols % 2), -np.inf, np.float32)
-        padded[:rows, :cols] = a
-        r2, c2 = padded.shape
-        levels.append(padded.reshape(r2 // 2, 2, c2 // 2, 2).max(axis=(1, 3)))
-    return levels
+def _column_gaps(tri, ox, oy, cell, heights, max_gaps, min_gap):
+    """Gaps of every column: (gap_start or None, gaps or None, info)."""
+    rows, cols = heights.shape
+    counts = np.zeros(rows * cols + 1, np.int64)
+    no_slabs = np.zeros(0, np.float64)
+    _triangle_slabs(tri, ox, oy, cell, heights, _COUNT, counts, counts, no_slabs, no_slabs)
+    start = np.zeros(rows * cols + 1, np.int64)
+    np.cumsum(counts[:-1], out=start[1:])
+    lo = np.empty(start[-1])
+    hi = np.empty(start[-1])
+    _triangle_slabs(tri, ox, oy, cell, heights, _FILL, start, counts * 0, lo, hi)
+    gap_start, gaps, thin = _gaps_between_slabs(start, lo, hi, min_gap)
+    reached = _open_air(gap_start, gaps, heights.ravel(), rows, cols)
+    enclosed = int((~reached).sum())
+    gap_start, gaps = _keep(gap_start, gaps, reached)
+    gap_start, gaps, capped = _cap(gap_start, gaps, max_gaps)
+    info = {"gaps": len(gaps), "cells_with_gaps": int((np.diff(gap_start) > 0).sum()),
+            "thin_gaps_filled": int(thin), "enclosed_gaps_filled": enclosed,
+            "gaps_filled_by_cap": int(capped), "max_gaps": int(max_gaps),
+            "min_gap": float(min_gap)}
+    if len(gaps) == 0:
+        return None, None, info
+    return gap_start.astype(np.int32), gaps.astype(np.float32), info
+
+
+# modes of _triangle_slabs
+_TOPS, _COUNT, _FILL = 0, 1, 2
 
 
 @numba.njit(cache=True)
-def _rasterise_heights(tri, ox, oy, cell, heights):
+def _triangle_slabs(tri, ox, oy, cell, heights, mode, start, filled, lo, hi):
+    """Every (triangle, overlapped cell) pair's height range over the cell.
+
+    ``_TOPS`` keeps the max per cell in ``heights``; ``_COUNT`` counts pairs
+    per cell into ``start``; ``_FILL`` writes them to ``lo``/``hi`` from
+    ``start[cell]`` on, using ``filled`` as the per-cell cursor.  One loop
+    for all three, so the tops and the slabs can never disagree.
+    """
     rows, cols = heights.shape
     for f in range(tri.shape[0]):
         ax, ay, az = tri[f, 0, 0] - ox, tri[f, 0, 1] - oy, tri[f, 0, 2]
@@ -151,8 +217,168 @@ def _rasterise_heights(tri, ox, oy, cell, heights):
                 if planar:
                     # a plane's max over the cell is at a corner; it bounds the
                     # triangle's max over (cell and triangle) from above
-                    corner = az + max(gx * (x0 - ax), gx * (x1 - ax)) \
-                        + max(gy * (y0 - ay), gy * (y1 - ay))
-                    h = min(h, corner)
-                if h > heights[j, i]:
-                    heights[j, i] = h
+                    h = min(h, az + max(gx * (x0 - ax), gx * (x1 - ax))
+                            + max(gy * (y0 - ay), gy * (y1 - ay)))
+                c = j * cols + i
+                if mode == _TOPS:
+                    if h > heights[j, i]:
+                        heights[j, i] = h
+                elif mode == _COUNT:
+                    start[c] += 1
+                else:
+                    # the bottom exactly: the lowest point of the triangle clipped to
+                    # the cell (a vertical tree silhouette spans only its crown's
+                    # heights beside the trunk)
+                    b = _lowest_in_box(tri[f], ox, oy, x0, x1, y0, y1)
+                    k = start[c] + filled[c]
+                    lo[k] = min(b, h)
+                    hi[k] = h
+                    filled[c] += 1
+
+
+@numba.njit(cache=True)
+def _lowest_in_box(corners, ox, oy, x0, x1, y0, y1):
+    """Lowest z of a triangle clipped to the column [x0, x1] x [y0, y1] (Sutherland-
+    Hodgman; grid coordinates relative to (ox, oy)); its lowest corner if the clip
+    comes out empty (the triangle only touches the column)."""
+    poly = np.empty((9, 3))
+    work = np.empty((9, 3))
+    for v in range(3):
+        poly[v, 0] = corners[v, 0] - ox
+        poly[v, 1] = corners[v, 1] - oy
+        poly[v, 2] = corners[v, 2]
+    count = 3
+    for plane in range(4):
+        axis = plane // 2
+        bound = (x0, x1, y0, y1)[plane]
+        keep_above = plane % 2 == 0
+        out = 0
+        for v in range(count):
+            p = poly[v]
+            q = poly[(v + 1) % count]
+            dp = p[axis] - bound if keep_above else bound - p[axis]
+            dq = q[axis] - bound if keep_above else bound - q[axis]
+            if dp >= 0.0:
+                work[out] = p
+                out += 1
+            if (dp >= 0.0) != (dq >= 0.0):
+                t = dp / (dp - dq)
+                work[out] = p + t * (q - p)
+                out += 1
+        count = out
+        if count == 0:
+            return min(corners[0, 2], corners[1, 2], corners[2, 2])
+        poly[:count] = work[:count]
+    lowest = poly[0, 2]
+    for v in range(1, count):
+        lowest = min(lowest, poly[v, 2])
+    return lowest
+
+
+@numba.njit(cache=True)
+def _gaps_between_slabs(start, lo, hi, min_gap):
+    """Sort and merge each cell's slabs; the spaces between them are its gaps.
+
+    Returns gap_start (cells + 1,) int64, gaps (G, 2) float64 ascending per
+    cell, and how many spaces thinner than ``min_gap`` were filled.
+    """
+    cells = len(start) - 1
+    gap_start = np.zeros(cells + 1, np.int64)
+    out = np.empty((max(1, len(lo)), 2))
+    count = 0
+    thin = 0
+    for c in range(cells):
+        gap_start[c] = count
+        s, e = start[c], start[c + 1]
+        if e - s < 2:
+            continue
+        order = np.argsort(lo[s:e]) + s
+        top = hi[order[0]]
+        for k in order[1:]:
+            if lo[k] > top:
+                if lo[k] - top < min_gap:
+                    thin += 1
+                else:
+                    out[count, 0] = top
+                    out[count, 1] = lo[k]
+                    count += 1
+            top = max(top, hi[k])
+    gap_start[cells] = count
+    return gap_start, out[:count].copy(), thin
+
+
+@numba.njit(cache=True)
+def _open_air(gap_start, gaps, tops, rows, cols):
+    """(G,) bool: gaps connected to the open air, through the gaps of 4-neighbours.
+
+    A gap is open when it rises above a neighbour's top (the sky beside it),
+    or overlaps an open gap of a neighbour; a flood fill from the first kind.
+    The rest are sealed (inside closed geometry) and get filled.
+    """
+    n = len(gaps)
+    reached = np.zeros(n, np.bool_)
+    stack = np.empty(n, np.int64)
+    size = 0
+    di = (1, -1, 0, 0)
+    dj = (0, 0, 1, -1)
+    for c in range(rows * cols):
+        j, i = c // cols, c % cols
+        for g in range(gap_start[c], gap_start[c + 1]):
+            for d in range(4):
+                ni, nj = i + di[d], j + dj[d]
+                if (ni < 0 or ni >= cols or nj < 0 or nj >= rows
+                        or gaps[g, 1] > tops[nj * cols + ni]):
+                    reached[g] = True
+                    stack[size] = g
+                    size += 1
+                    break
+    while size > 0:
+        size -= 1
+        g = stack[size]
+        c = np.searchsorted(gap_start, g, side="right") - 1
+        j, i = c // cols, c % cols
+        for d in range(4):
+            ni, nj = i + di[d], j + dj[d]
+            if ni < 0 or ni >= cols or nj < 0 or nj >= rows:
+                continue
+            n_c = nj * cols + ni
+            for h in range(gap_start[n_c], gap_start[n_c + 1]):
+                if not reached[h] and min(gaps[g, 1], gaps[h, 1]) > max(gaps[g, 0], gaps[h, 0]):
+                    reached[h] = True
+                    stack[size] = h
+                    size += 1
+    return reached
+
+
+def _keep(gap_start: np.ndarray, gaps: np.ndarray, keep: np.ndarray):
+    """The gaps where ``keep``, with the per-cell starts renumbered."""
+    kept_before = np.concatenate([[0], np.cumsum(keep)])
+    return kept_before[gap_start], gaps[keep]
+
+
+def _cap(gap_start: np.ndarray, gaps: np.ndarray, max_gaps: int):
+    """Fill the thinnest gaps of cells with more than ``max_gaps``; returns the count."""
+    per_cell = np.diff(gap_start)
+    if per_cell.max(initial=0) <= max_gaps:
+        return gap_start, gaps, 0
+    owner = np.repeat(np.arange(len(per_cell)), per_cell)
+    # rank of each gap by thickness within its cell, thickest first
+    order = np.lexsort((-(gaps[:, 1] - gaps[:, 0]), owner))
+    rank = np.empty(len(gaps), np.int64)
+    rank[order] = np.arange(len(gaps)) - gap_start[owner[order]]
+    keep = rank < max_gaps
+    gap_start, gaps = _keep(gap_start, gaps, keep)
+    return gap_start, gaps, int((~keep).sum())
+
+
+def max_pyramid(level0: np.ndarray) -> list[np.ndarray]:
+    """Max-mip pyramid of a 2-D float32 array, down to 1 x 1."""
+    levels = [np.ascontiguousarray(level0, np.float32)]
+    while levels[-1].shape != (1, 1):
+        a = levels[-1]
+        rows, cols = a.shape
+        padded = np.full((rows + rows % 2, cols + cols % 2), -np.inf, np.float32)
+        padded[:rows, :cols] = a
+        r2, c2 = padded.shape
+        levels.append(padded.reshape(r2 // 2, 2, c2 // 2, 2).max(axis=(1, 3)))
+    return levels

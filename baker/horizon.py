@@ -19,18 +19,24 @@ the same boundary index with the same tie rule (an x crossing goes first).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 
 from .heightbuffer import HeightBuffer
 from .sequences import hash_uniform
-from .sky import sky_visibility
+from .sky import WEIGHTINGS, sector_sky, sky_visibility
 
 SEARCH_MODES = ("hierarchical", "brute")
 
 #: texel-direction queries per search chunk: bounds the (chunk, K) elevation
 #: array to 16 MiB whatever the direction count
 SEARCH_CHUNK_QUERIES = 1 << 22
+
+#: blocked elevation bands kept per direction above the lowest one (layered
+#: buffers); when they run out the closest two are joined, hiding a little more sky
+BAND_CAPACITY = 8
 
 #: receivers per work item of the parallel search (measured: 1024 beats static halves by 5-8%)
 PARALLEL_CHUNK = 1024
@@ -121,7 +127,10 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
 
     Returns
     -------
-    (N,) float64 in [0, 1]
+    visibility : (N,) float64 in [0, 1]
+    merged : int
+        Blocked bands joined because :data:`BAND_CAPACITY` ran out (each
+        hides a little sky that is visible).
     """
     _check_search(search)
     normals = np.ascontiguousarray(normals, np.float64)
@@ -130,21 +139,35 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     gx, gy = _grid_coordinates(buffer, receivers)
     order = _morton_order(gx, gy)
     visibility = np.empty(len(receivers))
+    merged = 0
     chunk = max(1024, SEARCH_CHUNK_QUERIES // directions)
     for start in range(0, len(order), chunk):
         part = order[start:start + chunk]
-        elevation = _elevation_in_order(buffer, gx[part], gy[part], receivers[part, 2],
-                                        normals[part], phi0[part], directions, search)
-        visibility[part] = sky_visibility(elevation, normals[part], phi0[part], weighting)
+        profile = _profile_in_order(buffer, gx[part], gy[part], receivers[part, 2],
+                                    normals[part], phi0[part], directions, search, weighting)
+        visibility[part] = sky_visibility(profile.elevation, normals[part], phi0[part],
+                                          weighting, profile.hidden)
+        merged += int(profile.merged.sum())
         if progress is not None:
             progress(min(len(order), start + chunk), len(order))
-    return visibility
+    return visibility, merged
 
 
-def horizon_elevation(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarray,
-                      phi0: np.ndarray, directions: int, search: str = "hierarchical"
-                      ) -> np.ndarray:
-    """Horizon elevation per receiver and azimuth.
+class HorizonProfile(NamedTuple):
+    """What the search finds per receiver (see :func:`horizon_profile`)."""
+
+    #: (N, K) float32 radians: top of the lowest blocked band per azimuth
+    elevation: np.ndarray
+    #: (N,) float64: sky hidden by the bands above it, as :func:`baker.sky.sector_sky` sums
+    hidden: np.ndarray
+    #: (N,) int64: bands joined because :data:`BAND_CAPACITY` ran out
+    merged: np.ndarray
+
+
+def horizon_profile(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarray,
+                    phi0: np.ndarray, directions: int, search: str = "hierarchical",
+                    weighting: str = "cosine") -> HorizonProfile:
+    """Horizon per receiver and azimuth.
 
     Parameters
     ----------
@@ -160,12 +183,17 @@ def horizon_elevation(buffer: HeightBuffer, points: np.ndarray, normals: np.ndar
     directions : int
         K, the number of azimuths.
     search : {'hierarchical', 'brute'}
+    weighting : {'cosine', 'solid_angle'}
+        How ``hidden`` weighs the sky (as :func:`baker.sky.sky_visibility`).
 
     Returns
     -------
-    (N, K) float32
-        ``max(horizon, tangent plane, 0)`` in radians, in [0, pi/2].  Pi/2
-        means no sky at all in that azimuth.
+    HorizonProfile
+        ``elevation`` is ``max(horizon, tangent plane, 0)`` in [0, pi/2]
+        (pi/2: no sky in that azimuth), the lower limit of the visible sky.
+        Without layers that is the whole profile and ``hidden`` is 0; with
+        layers, occluders floating above (a crown, a roof on posts) hide
+        the further bands that ``hidden`` sums.
 
     Notes
     -----
@@ -176,12 +204,22 @@ def horizon_elevation(buffer: HeightBuffer, points: np.ndarray, normals: np.ndar
     points = np.ascontiguousarray(points, np.float64)
     gx, gy = _grid_coordinates(buffer, points)
     order = _morton_order(gx, gy)
-    out = np.empty((len(points), directions), np.float32)
-    out[order] = _elevation_in_order(buffer, gx[order], gy[order], points[order, 2],
-                                     np.ascontiguousarray(normals, np.float64)[order],
-                                     np.ascontiguousarray(phi0, np.float64)[order],
-                                     directions, search)
+    found = _profile_in_order(buffer, gx[order], gy[order], points[order, 2],
+                              np.ascontiguousarray(normals, np.float64)[order],
+                              np.ascontiguousarray(phi0, np.float64)[order], directions, search,
+                              weighting)
+    out = HorizonProfile(np.empty_like(found.elevation), np.empty_like(found.hidden),
+                         np.empty_like(found.merged))
+    for mine, theirs in zip(out, found):
+        mine[order] = theirs
     return out
+
+
+def horizon_elevation(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarray,
+                      phi0: np.ndarray, directions: int, search: str = "hierarchical"
+                      ) -> np.ndarray:
+    """(N, K) float32: the ``elevation`` of :func:`horizon_profile`."""
+    return horizon_profile(buffer, points, normals, phi0, directions, search).elevation
 
 
 def _check_search(search: str) -> None:
@@ -189,20 +227,28 @@ def _check_search(search: str) -> None:
         raise ValueError(f"search must be one of {SEARCH_MODES}, got {search!r}")
 
 
-def _elevation_in_order(buffer, gx, gy, z, normals, phi0, directions, search):
-    """(N, K) float32 elevations of receivers given in grid coordinates, as ordered."""
+def _profile_in_order(buffer, gx, gy, z, normals, phi0, directions, search, weighting):
+    """:class:`HorizonProfile` of receivers given in grid coordinates, as ordered."""
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
     out = np.empty((len(gx), directions), np.float32)
+    hidden = np.zeros(len(gx))
+    merged = np.zeros(len(gx), np.int64)
     if len(gx) == 0:
-        return out
+        return HorizonProfile(out, hidden, merged)
     values, offsets, widths, heights = buffer.flat
+    if buffer.layered:
+        gap_start, gaps = buffer.gap_start, buffer.gaps
+    else:
+        gap_start, gaps = np.zeros(1, np.int32), np.zeros((0, 2), np.float32)
     # chunks of receivers handed to threads as they free up: costs vary a lot
     # between open ground and street canyons, and static halves leave a core idle
     with numba.parallel_chunksize(PARALLEL_CHUNK):
-        _search(values, offsets, widths, heights, buffer.cell_size,
+        _search(values, offsets, widths, heights, buffer.cell_size, gap_start, gaps,
                 np.ascontiguousarray(gx), np.ascontiguousarray(gy), np.ascontiguousarray(z),
                 np.ascontiguousarray(normals), np.ascontiguousarray(phi0), directions,
-                search == "hierarchical", out)
-    return out
+                search == "hierarchical", weighting == "cosine", out, hidden, merged)
+    return HorizonProfile(out, hidden, merged)
 
 
 def _grid_coordinates(buffer: HeightBuffer, points: np.ndarray):
@@ -224,13 +270,15 @@ def _morton_order(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(parallel=True, cache=True)
-def _search(values, offsets, widths, heights, cell, gx, gy, gz, normals, phi0, K,
-            hierarchical, out):
+def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz, normals,
+            phi0, K, hierarchical, cosine, out, hidden, merged):
     dphi = 2.0 * np.pi / K
     cos_step = np.cos(dphi)
     sin_step = np.sin(dphi)
+    chord = 2.0 * np.sin(dphi / 2.0)
     top = len(widths) - 1
     mroot = values[offsets[top]]
+    layered = len(gaps) > 0
     for n in numba.prange(len(gx)):
         ox = gx[n]
         oy = gy[n]
@@ -240,6 +288,9 @@ def _search(values, offsets, widths, heights, cell, gx, gy, gz, normals, phi0, K
         if oy == np.floor(oy):
             oy += 1e-7
         nx, ny, nz = normals[n, 0], normals[n, 1], normals[n, 2]
+        bands = np.empty((BAND_CAPACITY, 2))
+        hidden_sky = 0.0
+        merges = 0
         # direction k by rotating direction k-1 by dphi: one cos/sin per receiver
         dx = np.cos(phi0[n])
         dy = np.sin(phi0[n])
@@ -257,15 +308,38 @@ def _search(values, offsets, widths, heights, cell, gx, gy, gz, normals, phi0, K
             if tangent == np.inf:
                 out[n, k] = np.pi / 2
                 continue
-            best = _march(values, offsets, widths, heights, top, mroot, cell, ox, oy, gz[n],
-                          dx, dy, tangent, hierarchical)
+            best, count, m = _march(values, offsets, widths, heights, top, mroot, cell,
+                                    gap_start, gaps, layered, ox, oy, gz[n], dx, dy, tangent,
+                                    hierarchical, bands)
             out[n, k] = np.arctan(best)
+            merges += m
+            # the sky hidden by blocked bands above the lowest one (layered buffers only)
+            e_hi = np.arctan2(along, -nz) if nz < 0 else np.pi / 2
+            for b in range(count):
+                lo = np.arctan(bands[b, 0])
+                hi = min(np.arctan(bands[b, 1]), e_hi)
+                if hi > lo:
+                    hidden_sky += sector_sky(lo, hi, nz, along, 1.0, dphi, chord, cosine)
+        hidden[n] = hidden_sky
+        merged[n] = merges
 
 
 @numba.njit(cache=True)
-def _march(values, offsets, widths, heights, top, mroot, cell, ox, oy, z, dx, dy, best,
-           hierarchical):
-    """Largest tangent (H - z) / distance along one ray, starting from ``best``."""
+def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, layered,
+           ox, oy, z, dx, dy, best, hierarchical, bands):
+    """March one ray: the tangent of the top of the lowest blocked band, from ``best``.
+
+    Tangents are (height - z) / horizontal distance.  A solid column (a cell
+    without gaps, or the part of a cell below its lowest gap) blocks every
+    tangent below (H - z) / t_mid, its top seen at the middle of the ray's
+    crossing [t_in, t_out].  A bounded slab [b, t] of a layered cell blocks
+    exactly the tangents T for which the ray meets it inside the cell,
+    [(b - z) / t_out, (t - z) / t_in], so a thin sheet crossed over several
+    cells blocks one contiguous band.  Blocked bands that do not touch the
+    lowest one are kept in ``bands`` ((capacity, 2) tangents, ascending).
+
+    Returns (best, bands in use, bands merged because the capacity ran out).
+    """
     # keep off the grid axes: a zero component would give 0 * inf crossing times
     if abs(dx) < 1e-12:
         dx = 1e-12 if dx >= 0.0 else -1e-12
@@ -287,6 +361,8 @@ def _march(values, offsets, widths, heights, top, mroot, cell, ox, oy, z, dx, dy
     else:
         j += sy
     level = 0
+    count = 0
+    merged = 0
     while i >= 0 and i < w0 and j >= 0 and j < h0:
         t_in = max((i + 1 - bx - ox) * inv_dx, (j + 1 - by - oy) * inv_dy)
         if hierarchical:
@@ -326,17 +402,91 @@ def _march(values, offsets, widths, heights, top, mroot, cell, ox, oy, z, dx, dy
                 level -= 1
             if jumped:
                 continue
-        height = values[j * w0 + i]
+        c = j * w0 + i
+        height = values[c]
         tx_exit = (i + bx - ox) * inv_dx
         ty_exit = (j + by - oy) * inv_dy
         if height > -np.inf:
-            tangent = (height - z) / (0.5 * (t_in + min(tx_exit, ty_exit)) * cell)
+            t_out = min(tx_exit, ty_exit)
+            first = gap_start[c] if layered else 0
+            last = gap_start[c + 1] if layered else 0
+            column = gaps[first, 0] if last > first else height
+            tangent = (column - z) / (0.5 * (t_in + t_out) * cell)
             if tangent > best:
                 best = tangent
+                best, count = _absorb(best, bands, count)
+            for g in range(first, last):
+                slab_top = gaps[g + 1, 0] if g + 1 < last else height
+                lower = (gaps[g, 1] - z) / (t_out * cell)
+                upper = (slab_top - z) / (t_in * cell)
+                if upper > best:
+                    if lower <= best:
+                        best, count = _absorb(upper, bands, count)
+                    else:
+                        count, m = _insert(lower, upper, bands, count)
+                        merged += m
         if tx_exit <= ty_exit:
             i += sx
         else:
             j += sy
         if hierarchical and level < top:
             level += 1
-    return best
+    return best, count, merged
+
+
+@numba.njit(cache=True, inline="always")
+def _absorb(best, bands, count):
+    """Raise the lowest band to ``best`` and swallow the bands it now reaches."""
+    first = 0
+    while first < count and bands[first, 0] <= best:
+        best = max(best, bands[first, 1])
+        first += 1
+    if first > 0:
+        for b in range(first, count):
+            bands[b - first, 0] = bands[b, 0]
+            bands[b - first, 1] = bands[b, 1]
+    return best, count - first
+
+
+@numba.njit(cache=True, inline="always")
+def _insert(lower, upper, bands, count):
+    """Add the band [lower, upper] (above the lowest) to the sorted disjoint list.
+
+    Returns (count, merged): when the list is full, the two neighbours with
+    the smallest gap between them are joined (that only hides more sky).
+    """
+    # skip the bands wholly below the new one, then swallow those it overlaps
+    at = 0
+    while at < count and bands[at, 1] < lower:
+        at += 1
+    end = at
+    while end < count and bands[end, 0] <= upper:
+        lower = min(lower, bands[end, 0])
+        upper = max(upper, bands[end, 1])
+        end += 1
+    shift = 1 - (end - at)  # change in the number of bands
+    if shift > 0:
+        for b in range(count - 1, end - 1, -1):
+            bands[b + shift, 0] = bands[b, 0]
+            bands[b + shift, 1] = bands[b, 1]
+    elif shift < 0:
+        for b in range(end, count):
+            bands[b + shift, 0] = bands[b, 0]
+            bands[b + shift, 1] = bands[b, 1]
+    bands[at, 0] = lower
+    bands[at, 1] = upper
+    count += shift
+    merged = 0
+    if count == len(bands):
+        # keep a free slot: join the closest pair
+        pick = 0
+        for b in range(1, count - 1):
+            if bands[b + 1, 0] - bands[b, 1] < bands[pick + 1, 0] - bands[pick, 1]:
+                pick = b
+        bands[pick, 1] = bands[pick + 1, 1]
+        for b in range(pick + 1, count - 1):
+            bands[b, 0] = bands[b + 1, 0]
+            bands[b, 1] = bands[b + 1, 1]
+        count -= 1
+        merged = 1
+    return count, merged

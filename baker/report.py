@@ -58,6 +58,7 @@ def _paths(paths: dict[str, dict], seconds: dict[str, float]) -> dict[str, dict]
     if "horizon" in paths:
         info = paths["horizon"]
         out["horizon"] = {"texels": info["texels"], "queries": info["queries"],
+                          "bands_joined": info["bands_joined"],
                           "seconds": seconds["search"] + seconds["height buffer"],
                           "queries_per_second": info["queries"] / seconds["search"],
                           "height_buffer": info["height_buffer"]}

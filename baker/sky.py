@@ -26,7 +26,7 @@ WEIGHTINGS = ("cosine", "solid_angle")
 
 
 def sky_visibility(elevation: np.ndarray, normals: np.ndarray, phi0: np.ndarray,
-                   weighting: str = "cosine") -> np.ndarray:
+                   weighting: str = "cosine", hidden: np.ndarray | None = None) -> np.ndarray:
     """Visible fraction of a uniform sky per receiver.
 
     Parameters
@@ -38,6 +38,9 @@ def sky_visibility(elevation: np.ndarray, normals: np.ndarray, phi0: np.ndarray,
     phi0 : (N,) float
         Azimuth of direction 0, radians; direction k is phi0 + 2 pi k / K.
     weighting : {'cosine', 'solid_angle'}
+    hidden : (N,) float64, optional
+        Sky hidden above the lower limits (by floating occluders of a layered
+        height buffer), as a sum of :func:`sector_sky` terms; subtracted.
 
     Returns
     -------
@@ -48,8 +51,10 @@ def sky_visibility(elevation: np.ndarray, normals: np.ndarray, phi0: np.ndarray,
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
     out = np.empty(len(elevation), np.float64)
+    hidden = np.zeros(len(elevation)) if hidden is None else np.ascontiguousarray(hidden,
+                                                                                   np.float64)
     _integrate(np.ascontiguousarray(elevation), np.ascontiguousarray(normals, np.float64),
-               np.ascontiguousarray(phi0, np.float64), weighting == "cosine", out)
+               np.ascontiguousarray(phi0, np.float64), weighting == "cosine", hidden, out)
     return out
 
 
@@ -64,8 +69,21 @@ def _g1(e):
     return np.pi / 4 - e / 2 - np.sin(2 * e) / 4
 
 
+@numba.njit(cache=True, inline="always")
+def sector_sky(e_lo, e_hi, nz, nh, c, dphi, chord, cosine):
+    """Sky of one sector between elevations e_lo < e_hi, before normalisation.
+
+    Cosine: ``nz dphi (G0(e_lo) - G0(e_hi)) + nh chord c (G1(e_lo) - G1(e_hi))``
+    (divide the sum over sectors by pi); solid angle: ``sin e_hi - sin e_lo``
+    (divide by K).
+    """
+    if cosine:
+        return nz * dphi * (_g0(e_lo) - _g0(e_hi)) + nh * chord * c * (_g1(e_lo) - _g1(e_hi))
+    return np.sin(e_hi) - np.sin(e_lo)
+
+
 @numba.njit(parallel=True, cache=True)
-def _integrate(elevation, normals, phi0, cosine, out):
+def _integrate(elevation, normals, phi0, cosine, hidden, out):
     n, k = elevation.shape
     dphi = 2 * np.pi / k
     chord = 2 * np.sin(dphi / 2)
@@ -81,10 +99,7 @@ def _integrate(elevation, normals, phi0, cosine, out):
             e_hi = np.arctan2(nh * c, -nz) if nz < 0 else np.pi / 2
             if e_hi <= e_lo:
                 continue
-            if cosine:
-                total += nz * dphi * (_g0(e_lo) - _g0(e_hi)) \
-                    + nh * chord * c * (_g1(e_lo) - _g1(e_hi))
-            else:
-                total += np.sin(e_hi) - np.sin(e_lo)
+            total += sector_sky(e_lo, e_hi, nz, nh, c, dphi, chord, cosine)
+        total -= hidden[i]
         value = total / np.pi if cosine else total / k
         out[i] = min(1.0, max(0.0, value))

@@ -132,21 +132,23 @@ def height_buffer(work: Work, advance) -> dict:
     while shape[0] * shape[1] > max_cells:
         cell *= max(1.01, np.sqrt(shape[0] * shape[1] / max_cells))
         origin, shape = buffer_grid(lo[:2], hi[:2], cell, BUFFER_MARGIN_CELLS)
-    buffer = build_height_buffer(work.corners, origin, cell, shape)
+    buffer = build_height_buffer(work.corners, origin, cell, shape, opt.max_gaps, opt.min_gap)
     info = {"cell_size": cell, "rows": shape[0], "columns": shape[1],
             "levels": len(buffer.levels), "megabytes": round(buffer.nbytes / 2**20, 3),
-            "max_megabytes": opt.max_buffer_mb, "capped_by_memory_bound": bool(capped)}
+            "max_megabytes": opt.max_buffer_mb, "capped_by_memory_bound": bool(capped),
+            "layers": buffer.layer_info}
     return {"buffer": buffer, "paths": {**work.paths, "horizon": {"height_buffer": info}}}
 
 
 def search(work: Work, advance) -> dict:
     """Fills the ``visibility`` channel of the searched texels by the horizon search."""
     texels, opt, index = work.texels, work.config.horizon, np.flatnonzero(work.searched)
-    work.channels["visibility"][index] = texel_sky_visibility(
+    work.channels["visibility"][index], merged = texel_sky_visibility(
         work.buffer, texels.position[index], texels.normal[index], texels.face_normal[index],
         work.texel_ids[index], opt.directions, opt.search, work.config.sky.weighting,
         progress=advance)
-    path = dict(work.paths["horizon"], texels=len(index), queries=len(index) * opt.directions)
+    path = dict(work.paths["horizon"], texels=len(index), queries=len(index) * opt.directions,
+                bands_joined=merged)
     return {"paths": {**work.paths, "horizon": path}}
 
 

@@ -15,6 +15,8 @@ horizon:
   search: hierarchical  # hierarchical | brute (identical results; brute is the reference)
   cell_size: null       # height-buffer cell in metres; null = one lightmap texel
   max_buffer_mb: 512    # memory bound of the height buffer; cells grow to fit it
+  max_gaps: 4           # open gaps kept per buffer column (under crowns, eaves); 0 = solid columns
+  min_gap: null         # gaps thinner than this (metres) are filled; null = half a cell
 rays:                   # the Embree bake (method embree, covered texels of hybrid)
   samples: 256          # stratified rays per texel
   max_distance: null    # ray length in metres; null = sky visibility, a number = ambient occlusion
