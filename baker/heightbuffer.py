@@ -68,6 +68,35 @@ class HeightBuffer:
         """Whether any column has a gap."""
         return self.gaps is not None
 
+    def in_open_air(self, points: np.ndarray) -> np.ndarray:
+        """(N,) bool: points above their cell's top or inside one of its gaps.
+
+        A point in neither is inside the solid the buffer models (under a
+        closed building, inside a sealed roof): the search cannot see its sky.
+        """
+        rows, cols = self.shape
+        i = np.clip(((points[:, 0] - self.origin[0]) // self.cell_size).astype(np.int64), 0,
+                    cols - 1)
+        j = np.clip(((points[:, 1] - self.origin[1]) // self.cell_size).astype(np.int64), 0,
+                    rows - 1)
+        z = points[:, 2]
+        open_air = z >= self.levels[0][j, i]
+        if self.layered:
+            cell = j * cols + i
+            first, last = self.gap_start[cell], self.gap_start[cell + 1]
+            for k in range(int((last - first).max(initial=0))):
+                has = first + k < last
+                g = np.where(has, first + k, 0)
+                open_air |= has & (z > self.gaps[g, 0]) & (z < self.gaps[g, 1])
+        return open_air
+
+    def with_gaps_filled(self, fill: np.ndarray) -> "HeightBuffer":
+        """The buffer with the gaps where ``fill`` ((G,) bool) made solid."""
+        gap_start, gaps = _keep(self.gap_start.astype(np.int64), self.gaps, ~fill)
+        if len(gaps) == 0:
+            return dataclasses.replace(self, gap_start=None, gaps=None)
+        return dataclasses.replace(self, gap_start=gap_start.astype(np.int32), gaps=gaps)
+
     @property
     def shape(self) -> tuple[int, int]:
         """(rows, columns) of level 0."""

@@ -330,13 +330,14 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
     """March one ray: the tangent of the top of the lowest blocked band, from ``best``.
 
     Tangents are (height - z) / horizontal distance.  A solid column (a cell
-    without gaps, or the part of a cell below its lowest gap) blocks every
-    tangent below (H - z) / t_mid, its top seen at the middle of the ray's
-    crossing [t_in, t_out].  A bounded slab [b, t] of a layered cell blocks
-    exactly the tangents T for which the ray meets it inside the cell,
-    [(b - z) / t_out, (t - z) / t_in], so a thin sheet crossed over several
-    cells blocks one contiguous band.  Blocked bands that do not touch the
-    lowest one are kept in ``bands`` ((capacity, 2) tangents, ascending).
+    without gaps) blocks every tangent below (H - z) / t_mid, its top seen at
+    the middle of the ray's crossing [t_in, t_out] (a wall anywhere in the
+    cell is on average there).  A layered cell blocks exactly the tangents for
+    which the ray meets its solid inside the cell: below (b0 - z) / t_in for
+    its base up to the lowest gap, and [(b - z) / t_out, (t - z) / t_in] for
+    each slab [b, t] above, so a thin sheet crossed over several cells blocks
+    one contiguous band.  Blocked bands that do not touch the lowest one are
+    kept in ``bands`` ((capacity, 2) tangents, ascending).
 
     Returns (best, bands in use, bands merged because the capacity ran out).
     """
@@ -410,8 +411,12 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
             t_out = min(tx_exit, ty_exit)
             first = gap_start[c] if layered else 0
             last = gap_start[c + 1] if layered else 0
-            column = gaps[first, 0] if last > first else height
-            tangent = (column - z) / (0.5 * (t_in + t_out) * cell)
+            if last > first:
+                # a layered cell follows the segment rule throughout: its solid
+                # base seen from where the ray enters it
+                tangent = (gaps[first, 0] - z) / (t_in * cell)
+            else:
+                tangent = (height - z) / (0.5 * (t_in + t_out) * cell)
             if tangent > best:
                 best = tangent
                 best, count = _absorb(best, bands, count)

@@ -34,6 +34,8 @@ def bake_report(result, work, seconds: dict[str, float], files: dict | None = No
         "settings": result.config.to_dict(),
         "seconds": dict(seconds),
         "texels": {"baked": len(texels), "covered": int(result.covered.sum()),
+                   "covered_in_open_air": int((result.covered & ~result.inside).sum())
+                   - work.paths.get("horizon", {}).get("covered_in_solid", 0),
                    "inside_geometry": int(result.inside.sum()),
                    "partial": int((~texels.centre_inside).sum()),
                    "degenerate_faces": texels.degenerate_faces},
@@ -59,6 +61,7 @@ def _paths(paths: dict[str, dict], seconds: dict[str, float]) -> dict[str, dict]
         info = paths["horizon"]
         out["horizon"] = {"texels": info["texels"], "queries": info["queries"],
                           "bands_joined": info["bands_joined"],
+                          "covered_in_solid": info["covered_in_solid"],
                           "seconds": seconds["search"] + seconds["height buffer"],
                           "queries_per_second": info["queries"] / seconds["search"],
                           "height_buffer": info["height_buffer"]}

@@ -16,7 +16,7 @@ from .config import BakeConfig
 from .dilate import dilate_charts
 from .errors import BakerError
 from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
-from .horizon import texel_sky_visibility
+from .horizon import receiver_points, texel_sky_visibility
 from .raster import Texels, rasterise_atlas
 from .rays import RayScene, surface_epsilon
 from .raysky import ray_sky_visibility
@@ -141,14 +141,24 @@ def height_buffer(work: Work, advance) -> dict:
 
 
 def search(work: Work, advance) -> dict:
-    """Fills the ``visibility`` channel of the searched texels by the horizon search."""
+    """Fills the ``visibility`` channel of the searched texels by the horizon search,
+    and counts the covered ones whose point lies inside the buffer's solid (the
+    ground under a closed building), whose sky no method sees."""
     texels, opt, index = work.texels, work.config.horizon, np.flatnonzero(work.searched)
+    covered = index[work.covered[index]]
+    points = receiver_points(texels.position[covered], texels.normal[covered],
+                             work.buffer.cell_size, texels.face_normal[covered])
+    # in solid seen from all four cells around the point: one on a cell boundary
+    # (the foot of a wall) is decided the same way whatever the scene's orientation
+    nudge = 1e-6 * work.buffer.cell_size
+    sealed = ~np.any([work.buffer.in_open_air(points + [sx, sy, 0.0])
+                      for sx in (-nudge, nudge) for sy in (-nudge, nudge)], axis=0)
     work.channels["visibility"][index], merged = texel_sky_visibility(
         work.buffer, texels.position[index], texels.normal[index], texels.face_normal[index],
         work.texel_ids[index], opt.directions, opt.search, work.config.sky.weighting,
         progress=advance)
     path = dict(work.paths["horizon"], texels=len(index), queries=len(index) * opt.directions,
-                bands_joined=merged)
+                bands_joined=merged, covered_in_solid=int(sealed.sum()))
     return {"paths": {**work.paths, "horizon": path}}
 
 

@@ -7,8 +7,8 @@
 Where is the horizon bake's error?  For each scene this bakes the horizon
 search (default settings plus the ``--set`` overrides, named ``--label``) and
 the Embree bake at each of ``--embree-samples``, and prints one table: a row
-per texel class, a column group per bake with the texels compared, mean |d|,
-RMSE, p95 |d| and mean d, where d = bake - reference.
+per texel class with its texels compared (to the first bake), a column group
+per bake with mean |d|, RMSE, p95 |d| and mean d, where d = bake - reference.
 
 The reference is the Embree bake at ``--reference-samples``, with the same
 scene and atlas settings (2 texels per metre for delft, 4 for the village).
@@ -16,7 +16,8 @@ Its visibility is cached in ``$BAKER_CACHE_DIR`` (default ``~/.cache/baker``)
 as ``reference-<scene>-<texels per unit>-<samples>.npy``, with the texels'
 page, column and row, so a later run reuses it while the atlas is the same.
 Texels inside geometry (by the reference's or the bake's rays) are left out,
-as ``baker compare`` does.
+as ``baker compare`` does.  The overrides may not change the scene, atlas or
+sky settings, which the reference shares.
 
 Classes, every scene: overall, covered (geometry straight above the texel)
 and not covered, and one per mesh instance.  delft adds (distances
@@ -55,7 +56,7 @@ from baker.shapes import village_scene
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
 
-#: scene -> (loader, atlas settings of every bake and of the reference, with delft's classes)
+#: scene -> (loader, atlas settings of every bake and the reference, delft's classes or not)
 SCENES = {
     "delft": (lambda: load_scene(DATA / "delft.glb"), {}, True),
     "village": (lambda: village_scene(DATA / "village"), {"texels_per_unit": 4}, False),
@@ -130,7 +131,8 @@ def reference(scene: Scene, atlas: dict, samples: int,
     keys = texel_keys(like)
     if path.is_file():
         stored = np.load(path)
-        if len(stored) == len(keys) and np.array_equal(stored["key"], keys):
+        if (stored.dtype.names == ("key", "visibility", "inside")
+                and np.array_equal(stored["key"], keys)):
             return stored["visibility"], stored["inside"], path
     print(f"{scene.name}: baking the reference (Embree, {samples} samples) into {path}",
           flush=True)

@@ -119,13 +119,14 @@ def _cache_dir(args) -> Path | None:
 
 
 def _note_covered(report: dict, config: BakeConfig) -> None:
-    """Say so when many texels lie where the horizon method is blind."""
+    """Say so when many texels lie where a solid-column buffer is blind."""
     texels = report["texels"]
-    share = texels["covered"] / max(1, texels["baked"])
-    if config.shading.method == "horizon" and share > 0.05:
+    share = texels["covered_in_open_air"] / max(1, texels["baked"])
+    if config.shading.method == "horizon" and config.horizon.max_gaps == 0 and share > 0.05:
         print(f"baker: note: {share:.0%} of the texels have geometry straight above them "
-              "(eaves, arches, trees, undersides), where the height buffer cannot see the "
-              "sky; --set method=hybrid ray-traces just those", file=sys.stderr)
+              "(eaves, porches, bridges), which solid columns hide; --set max_gaps=4 "
+              "models the space under them, --set method=hybrid ray-traces them",
+              file=sys.stderr)
 
 
 def _warn_about_density(report: dict, config: BakeConfig) -> None:

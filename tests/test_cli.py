@@ -30,8 +30,8 @@ def test_demo_bake(tmp_path):
     for stage in ("unwrap", "rasterise", "height buffer", "covered", "search", "dilate", "export"):
         assert stage in proc.stderr
     assert "wrote" in proc.stdout
-    # the ground under the building and its floor: 9% of the texels
-    assert "baker: note: 9% of the texels have geometry straight above them" in proc.stderr
+    # the ground under the closed building is inside it, not under an overhang: no note
+    assert "baker: note" not in proc.stderr
 
 
 def test_delft_bake_with_config_and_overrides(tmp_path):
