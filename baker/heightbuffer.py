@@ -203,6 +203,12 @@ def _column_gaps(tri, ox, oy, cell, heights, max_gaps, min_gap):
 # modes of _triangle_slabs
 _TOPS, _COUNT, _FILL = 0, 1, 2
 
+#: triangles steeper than 45 degrees (|n_z| below this) get the exact height range
+#: of their part over each cell: a plane's bound at the cell's corners grows
+#: without limit as the triangle turns vertical (a 13 m spike of a tree model
+#: would fill every cell its base touches)
+STEEP = np.sqrt(0.5)
+
 
 @numba.njit(cache=True)
 def _triangle_slabs(tri, ox, oy, cell, heights, mode, start, filled, lo, hi):
@@ -220,14 +226,14 @@ def _triangle_slabs(tri, ox, oy, cell, heights, mode, start, filled, lo, hi):
         cx, cy, cz = tri[f, 2, 0] - ox, tri[f, 2, 1] - oy, tri[f, 2, 2]
         if not (np.isfinite(ax + ay + az + bx + by + bz + cx + cy + cz)):
             continue
-        # plane z = z0 + gx x + gy y, when the triangle is not vertical
         nx = (by - ay) * (cz - az) - (bz - az) * (cy - ay)
         ny = (bz - az) * (cx - ax) - (bx - ax) * (cz - az)
         nz = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
         norm = np.sqrt(nx * nx + ny * ny + nz * nz)
-        planar = abs(nz) > 1e-6 * norm
-        gx = -nx / nz if planar else 0.0
-        gy = -ny / nz if planar else 0.0
+        # plane z = z0 + gx x + gy y, for triangles no steeper than 45 degrees
+        steep = not (norm > 0.0 and abs(nz) >= STEEP * norm)
+        gx = 0.0 if steep else -nx / nz
+        gy = 0.0 if steep else -ny / nz
         z_top = max(az, bz, cz)
         i_lo = max(0, int(np.floor(min(ax, bx, cx) / cell)))
         i_hi = min(cols - 1, int(np.floor(max(ax, bx, cx) / cell)))
@@ -242,11 +248,12 @@ def _triangle_slabs(tri, ox, oy, cell, heights, mode, start, filled, lo, hi):
                 if not triangle_overlaps_box(ax / cell, ay / cell, bx / cell, by / cell,
                                              cx / cell, cy / cell, i, j, i + 1.0, j + 1.0, False):
                     continue
-                h = z_top
-                if planar:
+                if steep or mode == _FILL:
+                    b, h = _z_range_in_box(tri[f], ox, oy, x0, x1, y0, y1)
+                if not steep:
                     # a plane's max over the cell is at a corner; it bounds the
                     # triangle's max over (cell and triangle) from above
-                    h = min(h, az + max(gx * (x0 - ax), gx * (x1 - ax))
+                    h = min(z_top, az + max(gx * (x0 - ax), gx * (x1 - ax))
                             + max(gy * (y0 - ay), gy * (y1 - ay)))
                 c = j * cols + i
                 if mode == _TOPS:
@@ -255,10 +262,6 @@ def _triangle_slabs(tri, ox, oy, cell, heights, mode, start, filled, lo, hi):
                 elif mode == _COUNT:
                     start[c] += 1
                 else:
-                    # the bottom exactly: the lowest point of the triangle clipped to
-                    # the cell (a vertical tree silhouette spans only its crown's
-                    # heights beside the trunk)
-                    b = _lowest_in_box(tri[f], ox, oy, x0, x1, y0, y1)
                     k = start[c] + filled[c]
                     lo[k] = min(b, h)
                     hi[k] = h
@@ -266,10 +269,10 @@ def _triangle_slabs(tri, ox, oy, cell, heights, mode, start, filled, lo, hi):
 
 
 @numba.njit(cache=True)
-def _lowest_in_box(corners, ox, oy, x0, x1, y0, y1):
-    """Lowest z of a triangle clipped to the column [x0, x1] x [y0, y1] (Sutherland-
-    Hodgman; grid coordinates relative to (ox, oy)); its lowest corner if the clip
-    comes out empty (the triangle only touches the column)."""
+def _z_range_in_box(corners, ox, oy, x0, x1, y0, y1):
+    """Lowest and highest z of a triangle clipped to the column [x0, x1] x [y0, y1]
+    (Sutherland-Hodgman; grid coordinates relative to (ox, oy)); its corners' range
+    if the clip comes out empty (the triangle only touches the column)."""
     poly = np.empty((9, 3))
     work = np.empty((9, 3))
     for v in range(3):
@@ -296,12 +299,15 @@ def _lowest_in_box(corners, ox, oy, x0, x1, y0, y1):
                 out += 1
         count = out
         if count == 0:
-            return min(corners[0, 2], corners[1, 2], corners[2, 2])
+            return (min(corners[0, 2], corners[1, 2], corners[2, 2]),
+                    max(corners[0, 2], corners[1, 2], corners[2, 2]))
         poly[:count] = work[:count]
     lowest = poly[0, 2]
+    highest = poly[0, 2]
     for v in range(1, count):
         lowest = min(lowest, poly[v, 2])
-    return lowest
+        highest = max(highest, poly[v, 2])
+    return lowest, highest
 
 
 @numba.njit(cache=True)

@@ -59,3 +59,24 @@ def test_grid_covers_the_box_with_margin_and_is_centred():
     np.testing.assert_allclose(origin + np.array([cols, rows]) * 0.5 / 2, [1.0, 3.0])
     assert rows % 2 == 1 and cols % 2 == 1
     assert ((1.0 - origin[0]) / 0.5) % 1.0 == 0.5
+
+
+def test_steep_triangles_get_their_exact_height_over_each_cell():
+    """A vertical spike (4 m base on the ground, apex 10 m over its middle) rises
+    5 m per metre: each cell holds the spike's own height over it, not the apex."""
+    spike = np.array([[[0.0, 0.3, 0.0], [4.0, 0.3, 0.0], [2.0, 0.3, 10.0]]])
+    origin, shape = buffer_grid(np.array([0.0, 0.0]), np.array([4.0, 0.6]), 0.5, 1)
+    buf = build_height_buffer(spike, origin, 0.5, shape)
+    row = buf.levels[0][int((0.3 - origin[1]) // 0.5)]
+    x_lo = origin[0] + 0.5 * np.arange(len(row))
+    # exact max of the spike over [x, x + 0.5]: at the point nearest its apex
+    nearest = np.clip(2.0, x_lo, x_lo + 0.5)
+    exact = np.where((x_lo + 0.5 > 0) & (x_lo < 4), 10.0 - 5.0 * np.abs(nearest - 2.0), -np.inf)
+    np.testing.assert_allclose(row, exact, atol=1e-5)
+    # a wall (a vertical quad of two triangles) keeps its full height in every cell
+    a, b, up = np.array([0.2, 0.3, 0.0]), np.array([3.9, 0.3, 0.0]), np.array([0, 0, 6.0])
+    wall = np.array([[a, b, b + up], [a, b + up, a + up]])
+    row = build_height_buffer(wall, origin, 0.5, shape).levels[0][int((0.3 - origin[1]) // 0.5)]
+    x_lo = origin[0] + 0.5 * np.arange(len(row))
+    touched = (x_lo + 0.5 >= 0.2) & (x_lo <= 3.9)
+    np.testing.assert_array_equal(row, np.where(touched, 6.0, -np.inf))
