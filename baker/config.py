@@ -101,6 +101,9 @@ class HorizonOptions:
         "0: solid columns, the seed paper's buffer")))
     min_gap: float | None = field(default=None, metadata=_number(
         0.0, optional=True, doc="gaps thinner than this (metres) are filled; null: half a cell"))
+    near_field: float | None = field(default=None, metadata=_number(
+        0.0, optional=True, doc=("metres around a texel answered from the triangles "
+                                 "themselves instead of the buffer; null: two cells")))
 
 
 @dataclass(frozen=True)

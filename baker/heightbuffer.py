@@ -54,6 +54,13 @@ class HeightBuffer:
         within a cell, all below the cell's top.
     layer_info : dict
         What building the gaps found and filled (for the report).
+    near_field : float
+        Distance from a receiver, metres, within which the search answers from
+        the triangles themselves (0: the buffer everywhere).
+    cell_triangles : tuple or None
+        For the near field: (start (cells + 1,) int64, ids (P,) int32, triangles
+        (F, 3, 3) float64); the triangles over cell c are
+        ``ids[start[c]:start[c + 1]]``.
     """
 
     origin: np.ndarray
@@ -62,6 +69,8 @@ class HeightBuffer:
     gap_start: np.ndarray | None = None
     gaps: np.ndarray | None = None
     layer_info: dict = dataclasses.field(default_factory=dict)
+    near_field: float = 0.0
+    cell_triangles: tuple | None = None
 
     @property
     def layered(self) -> bool:
@@ -105,7 +114,8 @@ class HeightBuffer:
     @property
     def nbytes(self) -> int:
         layers = 0 if self.gaps is None else self.gap_start.nbytes + self.gaps.nbytes
-        return sum(level.nbytes for level in self.levels) + layers
+        near = 0 if self.cell_triangles is None else sum(a.nbytes for a in self.cell_triangles)
+        return sum(level.nbytes for level in self.levels) + layers + near
 
     @functools.cached_property
     def flat(self):
@@ -142,7 +152,7 @@ def buffer_grid(xy_min: np.ndarray, xy_max: np.ndarray, cell_size: float,
 
 def build_height_buffer(triangles: np.ndarray, origin: np.ndarray, cell_size: float,
                         shape: tuple[int, int], max_gaps: int = 0,
-                        min_gap: float | None = None) -> HeightBuffer:
+                        min_gap: float | None = None, near_field: float = 0.0) -> HeightBuffer:
     """Rasterise triangles from above into a max-height buffer, its pyramid and gaps.
 
     Parameters
@@ -160,32 +170,51 @@ def build_height_buffer(triangles: np.ndarray, origin: np.ndarray, cell_size: fl
         first (filling only ever hides sky), and counted in ``layer_info``.
     min_gap : float, optional
         Gaps thinner than this (metres) are filled; None is half a cell.
+    near_field : float
+        Metres around a receiver answered from the triangles (see
+        :attr:`HeightBuffer.near_field`); 0 keeps no triangle lists.
     """
     tri = np.ascontiguousarray(triangles, np.float64)
     ox, oy, cell = float(origin[0]), float(origin[1]), float(cell_size)
     heights = np.full(shape, -np.inf, np.float32)
-    no_slabs = np.zeros(0, np.float64)
+    none = np.zeros(0, np.float64)
     counts = np.zeros(0, np.int64)
-    _triangle_slabs(tri, ox, oy, cell, heights, _TOPS, counts, counts, no_slabs, no_slabs)
+    _triangle_slabs(tri, ox, oy, cell, heights, _TOPS, counts, counts, np.zeros(0, np.int32),
+                    none, none)
     buffer = HeightBuffer(origin=np.asarray(origin, np.float64), cell_size=cell,
                           levels=max_pyramid(heights))
+    if max_gaps <= 0 and near_field <= 0:
+        return buffer
+    start, ids, lo, hi = _cell_slabs(tri, ox, oy, cell, heights)
+    if near_field > 0:
+        buffer.near_field = float(near_field)
+        buffer.cell_triangles = (start, ids, tri)
     if max_gaps > 0:
         buffer.gap_start, buffer.gaps, buffer.layer_info = _column_gaps(
-            tri, ox, oy, cell, heights, max_gaps, 0.5 * cell if min_gap is None else min_gap)
+            start, lo, hi, heights, max_gaps, 0.5 * cell if min_gap is None else min_gap)
     return buffer
 
 
-def _column_gaps(tri, ox, oy, cell, heights, max_gaps, min_gap):
-    """Gaps of every column: (gap_start or None, gaps or None, info)."""
+def _cell_slabs(tri, ox, oy, cell, heights):
+    """Every (triangle, cell) pair, by cell: start (cells + 1,), triangle ids and
+    the triangle's height range over the cell (lo, hi)."""
     rows, cols = heights.shape
     counts = np.zeros(rows * cols + 1, np.int64)
-    no_slabs = np.zeros(0, np.float64)
-    _triangle_slabs(tri, ox, oy, cell, heights, _COUNT, counts, counts, no_slabs, no_slabs)
+    none = np.zeros(0, np.float64)
+    _triangle_slabs(tri, ox, oy, cell, heights, _COUNT, counts, counts, np.zeros(0, np.int32),
+                    none, none)
     start = np.zeros(rows * cols + 1, np.int64)
     np.cumsum(counts[:-1], out=start[1:])
+    ids = np.empty(start[-1], np.int32)
     lo = np.empty(start[-1])
     hi = np.empty(start[-1])
-    _triangle_slabs(tri, ox, oy, cell, heights, _FILL, start, counts * 0, lo, hi)
+    _triangle_slabs(tri, ox, oy, cell, heights, _FILL, start, counts * 0, ids, lo, hi)
+    return start, ids, lo, hi
+
+
+def _column_gaps(start, lo, hi, heights, max_gaps, min_gap):
+    """Gaps of every column from its slabs: (gap_start or None, gaps or None, info)."""
+    rows, cols = heights.shape
     gap_start, gaps, thin = _gaps_between_slabs(start, lo, hi, min_gap)
     reached = _open_air(gap_start, gaps, heights.ravel(), rows, cols)
     enclosed = int((~reached).sum())
@@ -211,11 +240,11 @@ STEEP = np.sqrt(0.5)
 
 
 @numba.njit(cache=True)
-def _triangle_slabs(tri, ox, oy, cell, heights, mode, start, filled, lo, hi):
+def _triangle_slabs(tri, ox, oy, cell, heights, mode, start, filled, ids, lo, hi):
     """Every (triangle, overlapped cell) pair's height range over the cell.
 
     ``_TOPS`` keeps the max per cell in ``heights``; ``_COUNT`` counts pairs
-    per cell into ``start``; ``_FILL`` writes them to ``lo``/``hi`` from
+    per cell into ``start``; ``_FILL`` writes them to ``ids``/``lo``/``hi`` from
     ``start[cell]`` on, using ``filled`` as the per-cell cursor.  One loop
     for all three, so the tops and the slabs can never disagree.
     """
@@ -263,6 +292,7 @@ def _triangle_slabs(tri, ox, oy, cell, heights, mode, start, filled, lo, hi):
                     start[c] += 1
                 else:
                     k = start[c] + filled[c]
+                    ids[k] = f
                     lo[k] = min(b, h)
                     hi[k] = h
                     filled[c] += 1

@@ -38,6 +38,9 @@ SEARCH_CHUNK_QUERIES = 1 << 22
 #: buffers); when they run out the closest two are joined, hiding a little more sky
 BAND_CAPACITY = 8
 
+#: offset of the near field's viewpoint along the normal, in cells (just off the surface)
+NEAR_OFFSET = 1e-3
+
 #: receivers per work item of the parallel search (measured: 1024 beats static halves by 5-8%)
 PARALLEL_CHUNK = 1024
 
@@ -138,13 +141,17 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     receivers = receiver_points(positions, normals, buffer.cell_size, face_normals)
     gx, gy = _grid_coordinates(buffer, receivers)
     order = _morton_order(gx, gy)
+    # the near field is seen from the surface itself (the slope-scaled offset is
+    # for the columns of the far field)
+    near_points = positions + normals * (NEAR_OFFSET * buffer.cell_size)
     visibility = np.empty(len(receivers))
     merged = 0
     chunk = max(1024, SEARCH_CHUNK_QUERIES // directions)
     for start in range(0, len(order), chunk):
         part = order[start:start + chunk]
         profile = _profile_in_order(buffer, gx[part], gy[part], receivers[part, 2],
-                                    normals[part], phi0[part], directions, search, weighting)
+                                    normals[part], phi0[part], directions, search, weighting,
+                                    near_points[part])
         visibility[part] = sky_visibility(profile.elevation, normals[part], phi0[part],
                                           weighting, profile.hidden)
         merged += int(profile.merged.sum())
@@ -166,7 +173,8 @@ class HorizonProfile(NamedTuple):
 
 def horizon_profile(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarray,
                     phi0: np.ndarray, directions: int, search: str = "hierarchical",
-                    weighting: str = "cosine") -> HorizonProfile:
+                    weighting: str = "cosine", near_points: np.ndarray | None = None
+                    ) -> HorizonProfile:
     """Horizon per receiver and azimuth.
 
     Parameters
@@ -185,6 +193,9 @@ def horizon_profile(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarra
     search : {'hierarchical', 'brute'}
     weighting : {'cosine', 'solid_angle'}
         How ``hidden`` weighs the sky (as :func:`baker.sky.sky_visibility`).
+    near_points : (N, 3) float64, optional
+        Where the near field (``buffer.near_field``) is seen from; default
+        ``points``.
 
     Returns
     -------
@@ -204,10 +215,11 @@ def horizon_profile(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarra
     points = np.ascontiguousarray(points, np.float64)
     gx, gy = _grid_coordinates(buffer, points)
     order = _morton_order(gx, gy)
+    near_points = points if near_points is None else np.asarray(near_points, np.float64)
     found = _profile_in_order(buffer, gx[order], gy[order], points[order, 2],
                               np.ascontiguousarray(normals, np.float64)[order],
                               np.ascontiguousarray(phi0, np.float64)[order], directions, search,
-                              weighting)
+                              weighting, near_points[order])
     out = HorizonProfile(np.empty_like(found.elevation), np.empty_like(found.hidden),
                          np.empty_like(found.merged))
     for mine, theirs in zip(out, found):
@@ -227,8 +239,10 @@ def _check_search(search: str) -> None:
         raise ValueError(f"search must be one of {SEARCH_MODES}, got {search!r}")
 
 
-def _profile_in_order(buffer, gx, gy, z, normals, phi0, directions, search, weighting):
-    """:class:`HorizonProfile` of receivers given in grid coordinates, as ordered."""
+def _profile_in_order(buffer, gx, gy, z, normals, phi0, directions, search, weighting,
+                      near_points):
+    """:class:`HorizonProfile` of receivers given in grid coordinates, as ordered;
+    ``near_points`` (N, 3) are where the near field is seen from."""
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
     out = np.empty((len(gx), directions), np.float32)
@@ -241,13 +255,23 @@ def _profile_in_order(buffer, gx, gy, z, normals, phi0, directions, search, weig
         gap_start, gaps = buffer.gap_start, buffer.gaps
     else:
         gap_start, gaps = np.zeros(1, np.int32), np.zeros((0, 2), np.float32)
+    near = buffer.near_field
+    if near > 0:
+        cell_start, cell_triangles, triangles = buffer.cell_triangles
+    else:
+        cell_start = np.zeros(1, np.int64)
+        cell_triangles = np.zeros(0, np.int32)
+        triangles = np.zeros((0, 3, 3))
+    seen = np.full(len(triangles), -1, np.int64)
     # chunks of receivers handed to threads as they free up: costs vary a lot
     # between open ground and street canyons, and static halves leave a core idle
     with numba.parallel_chunksize(PARALLEL_CHUNK):
         _search(values, offsets, widths, heights, buffer.cell_size, gap_start, gaps,
                 np.ascontiguousarray(gx), np.ascontiguousarray(gy), np.ascontiguousarray(z),
                 np.ascontiguousarray(normals), np.ascontiguousarray(phi0), directions,
-                search == "hierarchical", weighting == "cosine", out, hidden, merged)
+                search == "hierarchical", weighting == "cosine", near,
+                np.ascontiguousarray(near_points, np.float64), cell_start, cell_triangles,
+                triangles, seen, out, hidden, merged)
     return HorizonProfile(out, hidden, merged)
 
 
@@ -271,7 +295,8 @@ def _morton_order(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
 
 @numba.njit(parallel=True, cache=True)
 def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz, normals,
-            phi0, K, hierarchical, cosine, out, hidden, merged):
+            phi0, K, hierarchical, cosine, near, near_points, cell_start, cell_triangles,
+            triangles, seen, out, hidden, merged):
     dphi = 2.0 * np.pi / K
     cos_step = np.cos(dphi)
     sin_step = np.sin(dphi)
@@ -291,6 +316,8 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz,
         bands = np.empty((BAND_CAPACITY, 2))
         hidden_sky = 0.0
         merges = 0
+        local = _near_triangles(n, near_points[n], near, cell, gx[n], gy[n], widths[0],
+                                heights[0], cell_start, cell_triangles, triangles, seen)
         # direction k by rotating direction k-1 by dphi: one cos/sin per receiver
         dx = np.cos(phi0[n])
         dy = np.sin(phi0[n])
@@ -308,9 +335,12 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz,
             if tangent == np.inf:
                 out[n, k] = np.pi / 2
                 continue
+            best, count, m0 = _near_field(local, triangles, near_points[n], near, dx, dy,
+                                          tangent, bands)
             best, count, m = _march(values, offsets, widths, heights, top, mroot, cell,
-                                    gap_start, gaps, layered, ox, oy, gz[n], dx, dy, tangent,
-                                    hierarchical, bands)
+                                    gap_start, gaps, layered, ox, oy, gz[n], dx, dy, best,
+                                    hierarchical, bands, count, near / cell)
+            m += m0
             out[n, k] = np.arctan(best)
             merges += m
             # the sky hidden by blocked bands above the lowest one (layered buffers only)
@@ -326,7 +356,7 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz,
 
 @numba.njit(cache=True)
 def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, layered,
-           ox, oy, z, dx, dy, best, hierarchical, bands):
+           ox, oy, z, dx, dy, best, hierarchical, bands, count, near_cells):
     """March one ray: the tangent of the top of the lowest blocked band, from ``best``.
 
     Tangents are (height - z) / horizontal distance.  A solid column (a cell
@@ -338,6 +368,9 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
     each slab [b, t] above, so a thin sheet crossed over several cells blocks
     one contiguous band.  Blocked bands that do not touch the lowest one are
     kept in ``bands`` ((capacity, 2) tangents, ascending).
+
+    Cells the ray leaves within ``near_cells`` are the near field's (answered
+    from the triangles by :func:`_near_field`), not evaluated here.
 
     Returns (best, bands in use, bands merged because the capacity ran out).
     """
@@ -362,7 +395,6 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
     else:
         j += sy
     level = 0
-    count = 0
     merged = 0
     while i >= 0 and i < w0 and j >= 0 and j < h0:
         t_in = max((i + 1 - bx - ox) * inv_dx, (j + 1 - by - oy) * inv_dy)
@@ -407,8 +439,8 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
         height = values[c]
         tx_exit = (i + bx - ox) * inv_dx
         ty_exit = (j + by - oy) * inv_dy
-        if height > -np.inf:
-            t_out = min(tx_exit, ty_exit)
+        t_out = min(tx_exit, ty_exit)
+        if height > -np.inf and t_out > near_cells:
             first = gap_start[c] if layered else 0
             last = gap_start[c + 1] if layered else 0
             if last > first:
@@ -495,3 +527,94 @@ def _insert(lower, upper, bands, count):
         count -= 1
         merged = 1
     return count, merged
+
+
+
+@numba.njit(cache=True)
+def _near_triangles(n, point, near, cell, gx, gy, width, height, cell_start, cell_triangles,
+                    triangles, seen):
+    """Ids of the triangles in the cells within ``near`` metres of a receiver, once each.
+
+    ``seen[t] == n`` marks triangle t as taken for receiver n: threads writing
+    it for other receivers can only cause a duplicate, which changes nothing.
+    """
+    if near <= 0.0:
+        return np.empty(0, np.int64)
+    reach = int(np.ceil(near / cell))
+    i0, j0 = int(np.floor(gx)), int(np.floor(gy))
+    total = 0
+    for j in range(max(0, j0 - reach), min(height, j0 + reach + 1)):
+        for i in range(max(0, i0 - reach), min(width, i0 + reach + 1)):
+            c = j * width + i
+            total += cell_start[c + 1] - cell_start[c]
+    local = np.empty(total, np.int64)
+    count = 0
+    for j in range(max(0, j0 - reach), min(height, j0 + reach + 1)):
+        for i in range(max(0, i0 - reach), min(width, i0 + reach + 1)):
+            c = j * width + i
+            for k in range(cell_start[c], cell_start[c + 1]):
+                t = cell_triangles[k]
+                if seen[t] != n:
+                    seen[t] = n
+                    local[count] = t
+                    count += 1
+    return local[:count]
+
+
+@numba.njit(cache=True)
+def _near_field(local, triangles, point, near, dx, dy, best, bands):
+    """Blocked bands of one azimuth within ``near`` metres, from the triangles themselves.
+
+    Each triangle meets the vertical half-plane of the azimuth in a segment;
+    along it the tangent (z - z_p) / t is monotone, so the part with
+    0 < t <= near blocks exactly the band between its ends' tangents.
+    Returns (best, bands in use, bands joined).
+    """
+    count = 0
+    merged = 0
+    px, py, pz = point[0], point[1], point[2]
+    mx, my = -dy, dx  # normal of the vertical plane of the azimuth
+    for t_id in local:
+        # where the triangle's edges cross the plane: at most two points (t, z)
+        found = 0
+        t0 = z0 = t1 = z1 = 0.0
+        for e in range(3):
+            a = triangles[t_id, e]
+            b = triangles[t_id, (e + 1) % 3]
+            sa = mx * (a[0] - px) + my * (a[1] - py)
+            sb = mx * (b[0] - px) + my * (b[1] - py)
+            if (sa > 0.0) == (sb > 0.0) or sa == sb:
+                continue
+            u = sa / (sa - sb)
+            qt = dx * (a[0] + u * (b[0] - a[0]) - px) + dy * (a[1] + u * (b[1] - a[1]) - py)
+            qz = a[2] + u * (b[2] - a[2])
+            if found == 0:
+                t0, z0 = qt, qz
+            else:
+                t1, z1 = qt, qz
+            found += 1
+        if found < 2:
+            continue
+        # keep the part ahead of the receiver and within the near field
+        if t0 > t1:
+            t0, z0, t1, z1 = t1, z1, t0, z0
+        lo_t = max(t0, 1e-9 * near)
+        hi_t = min(t1, near)
+        if hi_t < lo_t:
+            continue
+        if t1 - t0 > 1e-12 * near:
+            za = z0 + (z1 - z0) * (lo_t - t0) / (t1 - t0)
+            zb = z0 + (z1 - z0) * (hi_t - t0) / (t1 - t0)
+            ta = (za - pz) / lo_t
+            tb = (zb - pz) / hi_t
+        else:  # a vertical segment: one distance, a range of heights
+            ta = (min(z0, z1) - pz) / lo_t
+            tb = (max(z0, z1) - pz) / lo_t
+        lower, upper = min(ta, tb), max(ta, tb)
+        if upper > best:
+            if lower <= best:
+                best, count = _absorb(upper, bands, count)
+            else:
+                count, m = _insert(lower, upper, bands, count)
+                merged += m
+    return best, count, merged

@@ -121,22 +121,37 @@ def find_covered(work: Work, advance) -> dict:
 
 
 def height_buffer(work: Work, advance) -> dict:
-    """Adds ``buffer``: the max-height buffer and its pyramid, its cell chosen
-    within the memory bound."""
+    """Adds ``buffer``: the height buffer, its pyramid, gaps and near-field triangle
+    lists, its cell chosen within the memory bound."""
     opt = work.config.horizon
     lo, hi = work.lo - work.centre, work.hi - work.centre
     cell = opt.cell_size or 1.0 / work.config.atlas.texels_per_unit
-    max_cells = opt.max_buffer_mb * 2**20 / BYTES_PER_CELL
+    bound = opt.max_buffer_mb * 2**20
     origin, shape = buffer_grid(lo[:2], hi[:2], cell, BUFFER_MARGIN_CELLS)
-    capped = shape[0] * shape[1] > max_cells
-    while shape[0] * shape[1] > max_cells:
-        cell *= max(1.01, np.sqrt(shape[0] * shape[1] / max_cells))
+    capped = shape[0] * shape[1] * BYTES_PER_CELL > bound
+    while True:
+        # grow an automatic cell until the estimate, then the real size, fits
+        while shape[0] * shape[1] * BYTES_PER_CELL > bound:
+            cell *= max(1.01, np.sqrt(shape[0] * shape[1] * BYTES_PER_CELL / bound))
+            origin, shape = buffer_grid(lo[:2], hi[:2], cell, BUFFER_MARGIN_CELLS)
+        near = 2.0 * cell if opt.near_field is None else opt.near_field
+        buffer = build_height_buffer(work.corners, origin, cell, shape, opt.max_gaps,
+                                     opt.min_gap, near)
+        if buffer.nbytes <= bound:
+            break
+        if opt.cell_size is not None:
+            raise BakerError(
+                f"{work.scene.name}: the height buffer of {shape[1]} x {shape[0]} cells of "
+                f"{cell:g} m needs {buffer.nbytes / 2**20:,.0f} MiB with its gaps and "
+                f"near-field triangles, over horizon.max_buffer_mb = {opt.max_buffer_mb:g}; "
+                "raise horizon.cell_size, set it to null, or raise horizon.max_buffer_mb")
+        capped = True
+        cell *= max(1.01, np.sqrt(buffer.nbytes / bound))
         origin, shape = buffer_grid(lo[:2], hi[:2], cell, BUFFER_MARGIN_CELLS)
-    buffer = build_height_buffer(work.corners, origin, cell, shape, opt.max_gaps, opt.min_gap)
     info = {"cell_size": cell, "rows": shape[0], "columns": shape[1],
             "levels": len(buffer.levels), "megabytes": round(buffer.nbytes / 2**20, 3),
             "max_megabytes": opt.max_buffer_mb, "capped_by_memory_bound": bool(capped),
-            "layers": buffer.layer_info}
+            "layers": buffer.layer_info, "near_field": near}
     return {"buffer": buffer, "paths": {**work.paths, "horizon": {"height_buffer": info}}}
 
 

@@ -28,16 +28,18 @@ def _bake(scene, **settings):
 
 def test_hybrid_fixes_the_covered_texels_of_the_village(village):
     reference = _bake(village, method="embree", samples=512, seed=99)
-    horizon = _bake(village, directions=32)
+    columns = _bake(village, directions=32, max_gaps=0, near_field=0)  # the seed paper's
+    horizon = _bake(village, directions=32)  # layers and the near field
     embree = _bake(village, method="embree", samples=256)
     hybrid = _bake(village, method="hybrid", directions=32, samples=256)
     covered = hybrid.covered
     assert 0.2 < covered.mean() < 0.8  # eaves, the tree's canopy, under the houses
 
     err = {name: compare_bakes(reference, r)["errors"]
-           for name, r in (("horizon", horizon), ("hybrid", hybrid))}
-    assert err["horizon"]["covered"]["mean_abs"] > 0.03  # the buffer is blind under eaves
-    assert err["hybrid"]["covered"]["mean_abs"] < 0.1 * err["horizon"]["covered"]["mean_abs"]
+           for name, r in (("columns", columns), ("horizon", horizon), ("hybrid", hybrid))}
+    assert err["columns"]["covered"]["mean_abs"] > 0.05  # solid columns are blind under eaves
+    assert err["horizon"]["covered"]["mean_abs"] < 0.25 * err["columns"]["covered"]["mean_abs"]
+    assert err["hybrid"]["covered"]["mean_abs"] < 0.1 * err["columns"]["covered"]["mean_abs"]
     # elsewhere the hybrid is the horizon bake, texel for texel
     np.testing.assert_array_equal(hybrid.visibility[~covered], horizon.visibility[~covered])
 

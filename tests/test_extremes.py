@@ -73,7 +73,9 @@ def test_rotation_about_up(demo):
     np.testing.assert_array_equal(turned.texels.x, reference.texels.x)
     np.testing.assert_allclose(turned.texels.position[:, :2] @ turn[:2, :2],
                                reference.texels.position[:, :2], atol=1e-9)
-    np.testing.assert_allclose(turned.visibility, reference.visibility, rtol=0, atol=1e-12)
+    # (to 1e-6, not 1e-12: the near field's tangents (z - z_p) / t of triangles that
+    # touch the texel amplify the rounding of the turned directions)
+    np.testing.assert_allclose(turned.visibility, reference.visibility, rtol=0, atol=1e-6)
     # rays: each texel's directions are drawn about its own normal, so a turn draws
     # other directions: equal in distribution, not bit for bit
     rays = _bake(demo, method="embree", samples=64)
