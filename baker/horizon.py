@@ -316,8 +316,9 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz,
         bands = np.empty((BAND_CAPACITY, 2))
         hidden_sky = 0.0
         merges = 0
-        local = _near_triangles(n, near_points[n], near, cell, gx[n], gy[n], widths[0],
-                                heights[0], cell_start, cell_triangles, triangles, seen)
+        local, bounds = _near_triangles(n, near_points[n], near, cell, gx[n], gy[n],
+                                        widths[0], heights[0], cell_start, cell_triangles,
+                                        triangles, seen)
         # direction k by rotating direction k-1 by dphi: one cos/sin per receiver
         dx = np.cos(phi0[n])
         dy = np.sin(phi0[n])
@@ -335,8 +336,8 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz,
             if tangent == np.inf:
                 out[n, k] = np.pi / 2
                 continue
-            best, count, m0 = _near_field(local, triangles, near_points[n], near, dx, dy,
-                                          tangent, bands)
+            best, count, m0 = _near_field(local, bounds, triangles, near_points[n], near, dx,
+                                          dy, tangent, bands)
             best, count, m = _march(values, offsets, widths, heights, top, mroot, cell,
                                     gap_start, gaps, layered, ox, oy, gz[n], dx, dy, best,
                                     hierarchical, bands, count, near / cell)
@@ -539,7 +540,7 @@ def _near_triangles(n, point, near, cell, gx, gy, width, height, cell_start, cel
     it for other receivers can only cause a duplicate, which changes nothing.
     """
     if near <= 0.0:
-        return np.empty(0, np.int64)
+        return np.empty(0, np.int64), np.empty((0, 2))
     reach = int(np.ceil(near / cell))
     i0, j0 = int(np.floor(gx)), int(np.floor(gy))
     total = 0
@@ -558,23 +559,40 @@ def _near_triangles(n, point, near, cell, gx, gy, width, height, cell_start, cel
                     seen[t] = n
                     local[count] = t
                     count += 1
-    return local[:count]
+    # what bounds each triangle's tangents: its top over the receiver and its
+    # horizontal distance (to its bounding box)
+    bounds = np.empty((count, 2))
+    for k in range(count):
+        tri = triangles[local[k]]
+        top = max(tri[0, 2], tri[1, 2], tri[2, 2])
+        ex = max(0.0, min(tri[0, 0], tri[1, 0], tri[2, 0]) - point[0],
+                 point[0] - max(tri[0, 0], tri[1, 0], tri[2, 0]))
+        ey = max(0.0, min(tri[0, 1], tri[1, 1], tri[2, 1]) - point[1],
+                 point[1] - max(tri[0, 1], tri[1, 1], tri[2, 1]))
+        bounds[k, 0] = top - point[2]
+        bounds[k, 1] = np.sqrt(ex * ex + ey * ey)
+    return local[:count], bounds
 
 
 @numba.njit(cache=True)
-def _near_field(local, triangles, point, near, dx, dy, best, bands):
+def _near_field(local, bounds, triangles, point, near, dx, dy, best, bands):
     """Blocked bands of one azimuth within ``near`` metres, from the triangles themselves.
 
     Each triangle meets the vertical half-plane of the azimuth in a segment;
     along it the tangent (z - z_p) / t is monotone, so the part with
     0 < t <= near blocks exactly the band between its ends' tangents.
+    ``bounds`` (top above the receiver, horizontal distance) per triangle
+    skip the triangles that cannot rise above the best tangent so far.
     Returns (best, bands in use, bands joined).
     """
     count = 0
     merged = 0
     px, py, pz = point[0], point[1], point[2]
     mx, my = -dy, dx  # normal of the vertical plane of the azimuth
-    for t_id in local:
+    for k in range(len(local)):
+        if bounds[k, 0] <= 0.0 or bounds[k, 0] <= best * bounds[k, 1]:
+            continue
+        t_id = local[k]
         # where the triangle's edges cross the plane: at most two points (t, z)
         found = 0
         t0 = z0 = t1 = z1 = 0.0
