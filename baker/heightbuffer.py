@@ -264,6 +264,7 @@ def _triangle_slabs(tri, ox, oy, cell, heights, mode, start, filled, ids, lo, hi
         gx = 0.0 if steep else -nx / nz
         gy = 0.0 if steep else -ny / nz
         z_top = max(az, bz, cz)
+        z_bottom = min(az, bz, cz)
         i_lo = max(0, int(np.floor(min(ax, bx, cx) / cell)))
         i_hi = min(cols - 1, int(np.floor(max(ax, bx, cx) / cell)))
         j_lo = max(0, int(np.floor(min(ay, by, cy) / cell)))
@@ -277,13 +278,15 @@ def _triangle_slabs(tri, ox, oy, cell, heights, mode, start, filled, ids, lo, hi
                 if not triangle_overlaps_box(ax / cell, ay / cell, bx / cell, by / cell,
                                              cx / cell, cy / cell, i, j, i + 1.0, j + 1.0, False):
                     continue
-                if steep or mode == _FILL:
+                if steep:
                     b, h = _z_range_in_box(tri[f], ox, oy, x0, x1, y0, y1)
-                if not steep:
-                    # a plane's max over the cell is at a corner; it bounds the
-                    # triangle's max over (cell and triangle) from above
+                else:
+                    # a plane's extremes over the cell are at corners; they bound the
+                    # triangle's over (cell and triangle)
                     h = min(z_top, az + max(gx * (x0 - ax), gx * (x1 - ax))
                             + max(gy * (y0 - ay), gy * (y1 - ay)))
+                    b = max(z_bottom, az + min(gx * (x0 - ax), gx * (x1 - ax))
+                            + min(gy * (y0 - ay), gy * (y1 - ay)))
                 c = j * cols + i
                 if mode == _TOPS:
                     if h > heights[j, i]:
