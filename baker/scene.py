@@ -127,6 +127,10 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
     import trimesh  # deferred: trimesh is slow to import and only needed here
 
     path = Path(path)
+    if path.is_dir():
+        raise SceneError(f"{path}: is a folder; give a scene file ({', '.join(SCENE_SUFFIXES)})")
+    if path.exists() and not path.is_file():
+        raise SceneError(f"{path}: not a regular file (a pipe or device); give a scene file")
     if not path.is_file():
         raise SceneError(f"{path}: no such file")
     if path.suffix.lower() not in SCENE_SUFFIXES:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -23,6 +24,15 @@ from baker.errors import BakerError, ConfigError
 EXIT_USAGE = 2
 EXIT_IO = 1
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+
+
+class _Terminated(BaseException):
+    """SIGTERM arrived: unwind like Ctrl-C, so a half-written result is removed."""
+
+
+def _terminate(signum, frame):
+    raise _Terminated()
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -147,9 +157,9 @@ def _bake(args) -> int:
     result = bake_file(args.scene, config, out_dir=args.out, cache_dir=_cache_dir(args),
                        progress=progress)
     report = result.report
-    _warn_about_density(report, config)
-    _note_covered(report, config)
     if not args.quiet:
+        _warn_about_density(report, config)
+        _note_covered(report, config)
         vis = report["visibility"]
         print(f"baked {report['texels']['baked']} texels on {report['atlas']['pages']} page(s) "
               f"({report['texels']['covered']} covered); visibility mean {vis['mean']:.3f}, "
@@ -178,9 +188,9 @@ def _compare(args) -> int:
 
     summary = compare_file(args.scene, config, against, args.out, cache_dir=_cache_dir(args),
                            progress=None if args.quiet else progress)
-    for report, cfg in zip(summary["reports"], (config, against)):
-        _warn_about_density(report, cfg)
     if not args.quiet:
+        for report, cfg in zip(summary["reports"], (config, against)):
+            _warn_about_density(report, cfg)
         out = Path(args.out)
         print(format_table(summary))
         for name in [*summary["files"]["exr"], *summary["files"]["png"],
@@ -192,6 +202,7 @@ def _compare(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         if args.command == "bake":
             return _bake(args)
@@ -209,6 +220,10 @@ def main(argv: list[str] | None = None) -> int:
         print("baker: interrupted; outputs already in place were left untouched",
               file=sys.stderr)
         return EXIT_INTERRUPTED
+    except _Terminated:
+        print("baker: terminated; outputs already in place were left untouched",
+              file=sys.stderr)
+        return EXIT_TERMINATED
     return EXIT_USAGE
 
 

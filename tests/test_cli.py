@@ -75,6 +75,8 @@ def _binary(t, name):
 #: bad input -> the one-line message it must give (every case: exit 2, nothing written)
 BAD_INPUT = [
     (lambda t: ["bake", t / "missing.glb"], "missing.glb: no such file"),
+    (lambda t: ["bake", t], "is a folder; give a scene file (.glb, .gltf, .obj, .ply)"),
+    (lambda t: ["bake", "/dev/null"], "/dev/null: not a regular file (a pipe or device)"),
     (lambda t: ["bake", _bad(t, "", "empty.glb")], "empty.glb: cannot read scene"),
     (lambda t: ["bake", _truncated(t)], "truncated.glb: cannot read scene"),
     (lambda t: ["bake", _bad(t, "glTF garbage", "corrupt.glb")], "corrupt.glb: cannot read scene"),
@@ -152,6 +154,18 @@ def test_output_folder_that_is_a_file(tmp_path):
     proc = run("bake", "-o", blocker, cwd=tmp_path)
     assert proc.returncode == 2 and "cannot create the output folder" in proc.stderr
     assert blocker.read_text() == "not a folder"
+
+
+def test_quiet_prints_nothing_but_errors(tmp_path):
+    """The shrunk-charts warning of the next test, silenced by -q."""
+    import trimesh
+
+    path = tmp_path / "field.ply"
+    trimesh.Trimesh([[0, 0, 0], [2000, 0, 0], [2000, 2000, 0], [0, 2000, 0]],
+                    [[0, 1, 2], [0, 2, 3]]).export(path)
+    proc = run("bake", path, "-o", tmp_path / "out", "-q", "--set", "up_axis=z",
+               "--set", "max_page_size=256", cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stdout == "" and proc.stderr == ""
 
 
 def test_warns_when_charts_are_shrunk_to_fit_the_page(tmp_path):

@@ -101,7 +101,12 @@ def test_killing_a_bake_at_random_moments_never_leaves_a_mix(tmp_path):
     assert len(seen) >= 2  # the kills landed both before and after some commits
 
 
-def test_ctrl_c_stops_promptly_with_exit_130_and_keeps_the_old_result(tmp_path, delft_path):
+@pytest.mark.parametrize("sent_signal,code,line", [
+    (signal.SIGINT, 130, "baker: interrupted"),  # Ctrl-C
+    (signal.SIGTERM, 143, "baker: terminated"),  # kill, a job scheduler's stop
+])
+def test_a_signal_stops_promptly_and_keeps_the_old_result(tmp_path, delft_path, sent_signal,
+                                                         code, line):
     out = tmp_path / "out"
     env = dict(os.environ, BAKER_CACHE_DIR=str(tmp_path / "cache"))
     subprocess.run([str(BAKER), "bake", "-o", str(out), "-q", "--set", "directions=4"],
@@ -112,11 +117,11 @@ def test_ctrl_c_stops_promptly_with_exit_130_and_keeps_the_old_result(tmp_path, 
                             stderr=subprocess.PIPE, text=True)
     time.sleep(4.0)
     sent = time.perf_counter()
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sent_signal)
     _, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130
+    assert proc.returncode == code
     assert time.perf_counter() - sent < 5.0
-    assert stderr.strip().splitlines()[-1].startswith("baker: interrupted")
+    assert stderr.strip().splitlines()[-1].startswith(line)
     assert "Traceback" not in stderr
     assert _check_complete(out) == 4  # the demo result from before, untouched
     assert not (out / "delft.glb").exists()
