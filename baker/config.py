@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -40,8 +41,25 @@ def _color(doc=""):
     return {"kind": "color", "doc": doc}
 
 
+class _Checked:
+    """Validates every field against its metadata when a section is built, so the
+    library refuses exactly what the YAML file and ``--set`` refuse."""
+
+    def __post_init__(self):
+        section = next(name for name, cls in SECTIONS.items() if cls is type(self))
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if value is None and f.metadata.get("optional"):
+                continue
+            checked = _validate_value(f.metadata, value)
+            if checked is None or checked is _NULL:
+                raise ConfigError(f"{section}.{f.name} = {_short(value)} is invalid; "
+                                  f"expected {_describe(f.metadata)}")
+            object.__setattr__(self, f.name, checked)
+
+
 @dataclass(frozen=True)
-class SceneOptions:
+class SceneOptions(_Checked):
     """How the scene file is interpreted."""
 
     up_axis: str = field(default="y", metadata=_choice("y", "z", doc="the file's up axis"))
@@ -50,7 +68,7 @@ class SceneOptions:
 
 
 @dataclass(frozen=True)
-class ShadingOptions:
+class ShadingOptions(_Checked):
     """Which bake computes the sky visibility."""
 
     method: str = field(default="horizon", metadata=_choice(
@@ -59,7 +77,7 @@ class ShadingOptions:
 
 
 @dataclass(frozen=True)
-class RaysOptions:
+class RaysOptions(_Checked):
     """The Embree ray bake (method embree, and covered texels of method hybrid)."""
 
     samples: int = field(default=256, metadata=_number(1, 65536, integer=True,
@@ -71,7 +89,7 @@ class RaysOptions:
 
 
 @dataclass(frozen=True)
-class AtlasOptions:
+class AtlasOptions(_Checked):
     """Lightmap UV layout (xatlas)."""
 
     texels_per_unit: float = field(default=2.0, metadata=_number(0.0, lo_open=True,
@@ -85,7 +103,7 @@ class AtlasOptions:
 
 
 @dataclass(frozen=True)
-class HorizonOptions:
+class HorizonOptions(_Checked):
     """Height buffer and horizon search."""
 
     directions: int = field(default=16, metadata=_number(1, 1024, integer=True,
@@ -107,7 +125,7 @@ class HorizonOptions:
 
 
 @dataclass(frozen=True)
-class SkyOptions:
+class SkyOptions(_Checked):
     """The sky being integrated over the horizon profile."""
 
     weighting: str = field(default="cosine", metadata=_choice(
@@ -118,7 +136,7 @@ class SkyOptions:
 
 
 @dataclass(frozen=True)
-class OutputOptions:
+class OutputOptions(_Checked):
     """Output file formats."""
 
     exr_dtype: str = field(default="half", metadata=_choice(
@@ -168,9 +186,9 @@ def _describe(meta: dict) -> str:
     if kind == "choice":
         return "one of " + ", ".join(meta["choices"])
     if kind == "color":
-        return "three non-negative numbers [r, g, b]"
+        return "three finite non-negative numbers [r, g, b]"
     lo, hi = meta["lo"], meta["hi"]
-    what = "an integer" if kind == "int" else "a number"
+    what = "an integer" if kind == "int" else "a finite number"
     if lo is not None:
         what += f" {'>' if meta['lo_open'] else '>='} {lo}"
     if hi is not None:
@@ -187,13 +205,15 @@ def _validate_value(meta: dict, value: Any):
         return value if isinstance(value, str) and value in meta["choices"] else None
     if kind == "color":
         if (isinstance(value, (list, tuple)) and len(value) == 3
-                and all(isinstance(c, (int, float)) and not isinstance(c, bool) and c >= 0
-                        for c in value)):
+                and all(isinstance(c, (int, float)) and not isinstance(c, bool)
+                        and _finite(c) and c >= 0 for c in value)):
             return tuple(float(c) for c in value)
         return None
     if value is None:
         return None if not meta.get("optional") else _NULL
     if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    if not _finite(value):  # NaN, inf, or an integer too large for a float
         return None
     if kind == "int":
         if isinstance(value, float) and not value.is_integer():
@@ -201,8 +221,6 @@ def _validate_value(meta: dict, value: Any):
         value = int(value)
     else:
         value = float(value)
-    if value != value:  # NaN
-        return None
     lo, hi = meta["lo"], meta["hi"]
     if lo is not None and (value <= lo if meta["lo_open"] else value < lo):
         return None
@@ -212,6 +230,22 @@ def _validate_value(meta: dict, value: Any):
 
 
 _NULL = object()
+
+
+def _finite(value) -> bool:
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _short(value: Any) -> str:
+    """repr of a value, cut to one short line (a value may be huge)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an integer of thousands of digits
+        return "an integer of over 4000 digits"
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def config_from_dict(data: Mapping[str, Any] | None, source: str = "config") -> BakeConfig:
@@ -245,7 +279,7 @@ def config_from_dict(data: Mapping[str, Any] | None, source: str = "config") -> 
             meta = fields[key].metadata
             checked = _validate_value(meta, value)
             if checked is None:
-                raise ConfigError(f"{source}: {name}.{key} = {value!r} is invalid; "
+                raise ConfigError(f"{source}: {name}.{key} = {_short(value)} is invalid; "
                                   f"expected {_describe(meta)}")
             values[key] = None if checked is _NULL else checked
         sections[name] = cls(**values)

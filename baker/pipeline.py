@@ -25,13 +25,13 @@ import contextlib
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Mapping
 
 import numba
 import numpy as np
 
 from . import stages
-from .config import BakeConfig, SceneOptions
+from .config import BakeConfig, SceneOptions, config_from_dict
 from .errors import BakeCancelled, BakerError
 from .export import output_patterns, write_outputs, write_report
 from .heightbuffer import HeightBuffer
@@ -156,8 +156,9 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
         (up axis, scale) apply when a file is read (:func:`bake_file`,
         :func:`baker.scene.load_scene`), so ``config.scene`` must match what
         the scene was read with.
-    config : BakeConfig, optional
-        Defaults to ``BakeConfig()``.
+    config : BakeConfig or mapping, optional
+        Defaults to ``BakeConfig()``; a nested mapping of sections (as in a
+        YAML file) is validated into one.
     out_dir : path-like, optional
         When given, the export stage writes ``<stem>.lightmap.<page>.exr``,
         ``<stem>.glb`` and ``<stem>.bake.json`` there, all at once
@@ -175,7 +176,7 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
     threads : int, optional
         Threads for the numba kernels and Embree; None uses every core.
     """
-    config = config or BakeConfig()
+    config = _as_config(config)
     read_with = scene.read_with or SceneOptions()
     if read_with != config.scene:
         raise BakerError(f"{scene.name}: the scene was read with {read_with}, but the "
@@ -224,7 +225,7 @@ def bake_file(path: str | Path | None, config: BakeConfig | None = None,
     from .scene import load_scene
     from .shapes import demo_scene
 
-    config = config or BakeConfig()
+    config = _as_config(config)
     scene = demo_scene() if path is None else load_scene(path, config.scene.up_axis,
                                                          config.scene.scale)
     if out_dir is not None:
@@ -252,6 +253,18 @@ def check_output_folder(out_dir: str | Path) -> None:
     except OSError:
         raise BakerError(f"{out}: the output folder is not writable; choose another "
                          "with -o") from None
+
+
+def _as_config(config) -> BakeConfig:
+    """A BakeConfig, from one or from a nested mapping (as YAML gives)."""
+    if config is None:
+        return BakeConfig()
+    if isinstance(config, BakeConfig):
+        return config
+    if isinstance(config, Mapping):
+        return config_from_dict(config)
+    raise TypeError(f"config must be a BakeConfig or a mapping of sections, not "
+                    f"{type(config).__name__}")
 
 
 class _Runner:

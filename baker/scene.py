@@ -126,6 +126,7 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
     """
     import trimesh  # deferred: trimesh is slow to import and only needed here
 
+    options = SceneOptions(up_axis=up_axis, scale=scale)  # raises ConfigError when invalid
     path = Path(path)
     if path.is_dir():
         raise SceneError(f"{path}: is a folder; give a scene file ({', '.join(SCENE_SUFFIXES)})")
@@ -146,7 +147,7 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
     except Exception as exc:  # trimesh raises many types for corrupt files
         raise SceneError(f"{path}: cannot read scene ({type(exc).__name__}: {exc})") from None
 
-    frame = _AXIS_TO_Z_UP[up_axis] @ np.diag([scale, scale, scale, 1.0])
+    frame = _AXIS_TO_Z_UP[options.up_axis] @ np.diag([options.scale] * 3 + [1.0])
     instances, skipped, used = [], [], set()
     for node in loaded.graph.nodes_geometry:
         transform, geometry_name = loaded.graph[node]
@@ -179,7 +180,7 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
         raise SceneError(f"{path}: the scene has no triangles to bake")
     return Scene(instances=instances, name=path.stem,
                  output_frame=np.linalg.inv(Y_UP_TO_Z_UP), skipped_meshes=skipped,
-                 read_with=SceneOptions(up_axis=up_axis, scale=scale))
+                 read_with=options)
 
 
 def _node_name(graph, node: str, geometry: str) -> str:

@@ -60,6 +60,11 @@ def _bad(tmp_path, content=None, name="job.yaml"):
     return path
 
 
+#: a billion laughs: 9 levels of 9 aliases each
+_ALIAS_BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"{chr(98 + k)}: &{chr(98 + k)} [{', '.join(['*' + chr(97 + k)] * 9)}]\n" for k in range(8))
+
+
 def _truncated(t):
     path = t / "truncated.glb"
     path.write_bytes((DATA / "delft.glb").read_bytes()[:300_000])
@@ -103,12 +108,30 @@ BAD_INPUT = [
     (lambda t: ["bake", "--config", _bad(t, "horizon:\n  directions: many\n")],
      "horizon.directions = 'many' is invalid; expected an integer >= 1 and <= 1024"),
     (lambda t: ["bake", "--set", "directions=0"], "horizon.directions = 0 is invalid"),
-    (lambda t: ["bake", "--set", "scale=-2"], "scene.scale = -2 is invalid; expected a number > 0"),
-    (lambda t: ["bake", "--set", "sky_color=[1,2]"], "three non-negative numbers"),
+    (lambda t: ["bake", "--set", "scale=-2"], "scene.scale = -2 is invalid; expected a finite number > 0"),
+    (lambda t: ["bake", "--set", "sky_color=[1,2]"], "three finite non-negative numbers"),
     (lambda t: ["bake", "--set", "weighting"], "expected KEY=VALUE"),
     (lambda t: ["bake", "--set", "search=fastest"], "one of hierarchical, brute"),
     (lambda t: ["bake", "--set", "cell_size=0.001", "--set", "max_buffer_mb=1"],
      "over horizon.max_buffer_mb = 1"),
+    # hostile YAML: each bounded and answered in one line
+    (lambda t: ["bake", "--config", _bad(t, _ALIAS_BOMB)],
+     "aliases (*name) are not supported in a config"),
+    (lambda t: ["bake", "--config", _bad(t, "[" * 20000 + "]" * 20000)],
+     "nested too deeply to be a config"),
+    (lambda t: ["bake", "--config", _bad(t, "horizon:\n  directions: " + "9" * 5000 + "\n")],
+     "a number of thousands of digits; no setting takes one"),
+    (lambda t: ["bake", "--config", _binary(t, "job.yaml")], "not UTF-8 text"),
+    (lambda t: ["bake", "--config", _bad(t, "x: 1\n" * 300000)], "is too large for a config"),
+    (lambda t: ["bake", "--config", _bad(t, "horizon:\n  directions: 8\n  directions: 9\n")],
+     "duplicate key 'directions'"),
+    (lambda t: ["bake", "--config", _bad(t, "horizon: {directions: 8}\nhorizon: {}\n")],
+     "duplicate key 'horizon'"),
+    (lambda t: ["bake", "--set", "sky_color=[.inf, 1, 1]"],
+     "three finite non-negative numbers"),
+    (lambda t: ["bake", "--set", "scale=.inf"], "scene.scale = inf is invalid"),
+    (lambda t: ["bake", "--set", "cell_size=.inf"], "horizon.cell_size = inf is invalid"),
+    (lambda t: ["bake", "--set", "max_buffer_mb=.inf"], "horizon.max_buffer_mb = inf is invalid"),
 ]
 
 
@@ -222,6 +245,36 @@ def test_a_bake_replaces_its_own_earlier_result(tmp_path):
         proc = run("bake", scene, "-o", tmp_path / "out", cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "out" / "city.glb").is_symlink()
+
+
+def test_numbers_in_exponent_form_are_numbers(tmp_path):
+    """PyYAML alone reads 1e-3 as a string; a config reads it as the number."""
+    from baker_cli.main import load_config
+
+    config = _bad(tmp_path, "horizon:\n  cell_size: 2.5e-1\nrays:\n  max_distance: 1E2\n")
+    cfg = load_config(str(config), ["min_gap=1e-3"])
+    assert (cfg.horizon.cell_size, cfg.rays.max_distance, cfg.horizon.min_gap) == (0.25, 100.0,
+                                                                                   0.001)
+
+
+def test_the_library_refuses_what_the_command_line_refuses():
+    from baker import shapes
+    from baker.config import HorizonOptions, SkyOptions
+    from baker.errors import ConfigError
+    from baker.pipeline import bake
+    from baker.scene import load_scene
+
+    with pytest.raises(ConfigError, match="horizon.directions = 0 is invalid"):
+        HorizonOptions(directions=0)
+    with pytest.raises(ConfigError, match="sky.sky_color"):
+        SkyOptions(sky_color=(float("inf"), 1, 1))
+    with pytest.raises(ConfigError, match="scene.up_axis = 'x' is invalid"):
+        load_scene(DATA / "delft.glb", up_axis="x")
+    # a nested mapping is a config, validated like a YAML file
+    result = bake(shapes.demo_scene(), {"horizon": {"directions": 4}})
+    assert result.config.horizon.directions == 4
+    with pytest.raises(ConfigError, match="unknown key 'horizon.directons'"):
+        bake(shapes.demo_scene(), {"horizon": {"directons": 4}})
 
 
 def test_empty_output_folder_is_refused(tmp_path):
