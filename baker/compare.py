@@ -18,7 +18,7 @@ from .config import BakeConfig
 from .errors import BakerError, ConfigError
 from .export import output_patterns
 from .images import encode_png, write_exr
-from .pipeline import BakeResult, bake, check_output_folder
+from .pipeline import BakeResult, bake, check_output_folder, read_scene
 from .publish import Publication, refuse_foreign_outputs
 
 
@@ -60,15 +60,11 @@ def compare_file(path: str | Path | None, config: BakeConfig, against: BakeConfi
     -------
     dict, the comparison summary (:func:`compare_bakes` with the file names).
     """
-    from .scene import load_scene
-    from .shapes import demo_scene
-
     for section in ("scene", "atlas"):
         if getattr(config, section) != getattr(against, section):
             raise ConfigError(f"compare: the two bakes differ in '{section}' settings, so their "
                               "texels would differ; compare bakes of one scene and atlas")
-    scene = demo_scene() if path is None else load_scene(path, config.scene.up_axis,
-                                                         config.scene.scale)
+    scene = read_scene(path, config)
     check_output_folder(out_dir)
     out = Path(out_dir)
     labels = (config.shading.method, against.shading.method)

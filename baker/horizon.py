@@ -450,25 +450,32 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
                 tangent = (gaps[first, 0] - z) / (t_in * cell)
             else:
                 tangent = (height - z) / (0.5 * (t_in + t_out) * cell)
-            if tangent > best:
-                best = tangent
-                best, count = _absorb(best, bands, count)
+            best, count, m = _block(-np.inf, tangent, best, bands, count)
+            merged += m
             for g in range(first, last):
                 slab_top = gaps[g + 1, 0] if g + 1 < last else height
-                lower = (gaps[g, 1] - z) / (t_out * cell)
-                upper = (slab_top - z) / (t_in * cell)
-                if upper > best:
-                    if lower <= best:
-                        best, count = _absorb(upper, bands, count)
-                    else:
-                        count, m = _insert(lower, upper, bands, count)
-                        merged += m
+                best, count, m = _block((gaps[g, 1] - z) / (t_out * cell),
+                                        (slab_top - z) / (t_in * cell), best, bands, count)
+                merged += m
         if tx_exit <= ty_exit:
             i += sx
         else:
             j += sy
         if hierarchical and level < top:
             level += 1
+    return best, count, merged
+
+
+@numba.njit(cache=True, inline="always")
+def _block(lower, upper, best, bands, count):
+    """Add the blocked tangent band [lower, upper] to the lowest band ``best`` and the
+    bands above it.  Returns (best, bands in use, bands joined)."""
+    if upper <= best:
+        return best, count, 0
+    if lower <= best:
+        best, count = _absorb(upper, bands, count)
+        return best, count, 0
+    count, merged = _insert(lower, upper, bands, count)
     return best, count, merged
 
 
@@ -628,11 +635,6 @@ def _near_field(local, bounds, triangles, point, near, dx, dy, best, bands):
         else:  # a vertical segment: one distance, a range of heights
             ta = (min(z0, z1) - pz) / lo_t
             tb = (max(z0, z1) - pz) / lo_t
-        lower, upper = min(ta, tb), max(ta, tb)
-        if upper > best:
-            if lower <= best:
-                best, count = _absorb(upper, bands, count)
-            else:
-                count, m = _insert(lower, upper, bands, count)
-                merged += m
+        best, count, m = _block(min(ta, tb), max(ta, tb), best, bands, count)
+        merged += m
     return best, count, merged

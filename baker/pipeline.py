@@ -222,15 +222,21 @@ def bake_file(path: str | Path | None, config: BakeConfig | None = None,
     scene settings, checks the output folder before any work, bakes and
     publishes.  ``options`` are those of :func:`bake`.
     """
-    from .scene import load_scene
-    from .shapes import demo_scene
-
     config = _as_config(config)
-    scene = demo_scene() if path is None else load_scene(path, config.scene.up_axis,
-                                                         config.scene.scale)
+    scene = read_scene(path, config)
     if out_dir is not None:
         check_output_folder(out_dir)
     return bake(scene, config, out_dir=out_dir, **options)
+
+
+def read_scene(path: str | Path | None, config: BakeConfig) -> Scene:
+    """The scene file read with the config's scene settings; the demo when None."""
+    from .scene import load_scene
+    from .shapes import demo_scene
+
+    if path is None:
+        return demo_scene()
+    return load_scene(path, config.scene.up_axis, config.scene.scale)
 
 
 def check_output_folder(out_dir: str | Path) -> None:
