@@ -57,10 +57,15 @@ class HeightBuffer:
     near_field : float
         Distance from a receiver, metres, within which the search answers from
         the triangles themselves (0: the buffer everywhere).
+    triangle_leaves : bool
+        Whether the search answers every crossed cell from its triangles
+        (``cell_triangles``), the tops and pyramid only bounding what a cell
+        or block can hide; otherwise cells are solid columns with their gaps.
     cell_triangles : tuple or None
-        For the near field: (start (cells + 1,) int64, ids (P,) int32, triangles
-        (F, 3, 3) float64); the triangles over cell c are
-        ``ids[start[c]:start[c + 1]]``.
+        For triangle leaves and the near field: (start (cells + 1,) int64, ids
+        (P,) int32, tops (P,) float64, triangles (F, 3, 3) float64); the
+        triangles over cell c are ``ids[start[c]:start[c + 1]]``, highest first
+        by ``tops``, the triangle's highest z over the cell (an upper bound).
     """
 
     origin: np.ndarray
@@ -70,6 +75,7 @@ class HeightBuffer:
     gaps: np.ndarray | None = None
     layer_info: dict = dataclasses.field(default_factory=dict)
     near_field: float = 0.0
+    triangle_leaves: bool = False
     cell_triangles: tuple | None = None
 
     @property
@@ -152,7 +158,8 @@ def buffer_grid(xy_min: np.ndarray, xy_max: np.ndarray, cell_size: float,
 
 def build_height_buffer(triangles: np.ndarray, origin: np.ndarray, cell_size: float,
                         shape: tuple[int, int], max_gaps: int = 0,
-                        min_gap: float | None = None, near_field: float = 0.0) -> HeightBuffer:
+                        min_gap: float | None = None, near_field: float = 0.0,
+                        triangle_leaves: bool = False) -> HeightBuffer:
     """Rasterise triangles from above into a max-height buffer, its pyramid and gaps.
 
     Parameters
@@ -172,7 +179,11 @@ def build_height_buffer(triangles: np.ndarray, origin: np.ndarray, cell_size: fl
         Gaps thinner than this (metres) are filled; None is half a cell.
     near_field : float
         Metres around a receiver answered from the triangles (see
-        :attr:`HeightBuffer.near_field`); 0 keeps no triangle lists.
+        :attr:`HeightBuffer.near_field`).
+    triangle_leaves : bool
+        Keep every cell's triangles for the search to answer cells from
+        (:attr:`HeightBuffer.triangle_leaves`).  Without it or a near field
+        no triangle lists are kept.
     """
     tri = np.ascontiguousarray(triangles, np.float64)
     ox, oy, cell = float(origin[0]), float(origin[1]), float(cell_size)
@@ -183,12 +194,16 @@ def build_height_buffer(triangles: np.ndarray, origin: np.ndarray, cell_size: fl
                     none, none)
     buffer = HeightBuffer(origin=np.asarray(origin, np.float64), cell_size=cell,
                           levels=max_pyramid(heights))
-    if max_gaps <= 0 and near_field <= 0:
+    if max_gaps <= 0 and near_field <= 0 and not triangle_leaves:
         return buffer
     start, ids, lo, hi = _cell_slabs(tri, ox, oy, cell, heights)
-    if near_field > 0:
+    if near_field > 0 or triangle_leaves:
         buffer.near_field = float(near_field)
-        buffer.cell_triangles = (start, ids, tri)
+        buffer.triangle_leaves = bool(triangle_leaves)
+        # highest first: a cell's search stops at the first triangle too low to matter
+        owner = np.repeat(np.arange(len(start) - 1), np.diff(start))
+        order = np.lexsort((-hi, owner))
+        buffer.cell_triangles = (start, ids[order], hi[order], tri)
     if max_gaps > 0:
         buffer.gap_start, buffer.gaps, buffer.layer_info = _column_gaps(
             start, lo, hi, heights, max_gaps, 0.5 * cell if min_gap is None else min_gap)

@@ -9,12 +9,21 @@ results:
 * ``hierarchical``: the same DDA, but whole pyramid blocks whose bound cannot
   beat the best tangent so far are jumped over.
 
-Both evaluate a crossed level-0 cell as a solid column seen at the middle of
-the ray's crossing, ``(H - z) / t_mid``.  The hierarchical bound uses the
-ray's entry into the block (or its exit when the block is below the
-receiver), which bounds every such value, and the jump lands on exactly the
-cell the DDA would reach next, because both compute every crossing time from
-the same boundary index with the same tie rule (an x crossing goes first).
+A crossed level-0 cell is answered in one of two ways:
+
+* with triangle leaves (``buffer.triangle_leaves``, the default bake), from
+  the triangles over it: each meets the vertical half-plane of the azimuth in
+  a segment, whose part inside the cell's crossing blocks an exact band of
+  tangents; the receiver's own cell included;
+* otherwise as a solid column seen at the middle of the ray's crossing,
+  ``(H - z) / t_mid`` (the seed paper's buffer), or by the segment rule where
+  the column has gaps, with an exact near field from the triangles.
+
+The hierarchical bound uses the ray's entry into the block, which bounds
+every such value (a cell's top bounds its triangles), and the jump lands on
+exactly the cell the DDA would reach next, because both compute every
+crossing time from the same boundary index with the same tie rule (an x
+crossing goes first).
 """
 
 from __future__ import annotations
@@ -38,8 +47,8 @@ SEARCH_CHUNK_QUERIES = 1 << 22
 #: buffers); when they run out the closest two are joined, hiding a little more sky
 BAND_CAPACITY = 8
 
-#: offset of the near field's viewpoint along the normal, in cells (just off the surface)
-NEAR_OFFSET = 1e-3
+#: default distance a texel sees from off its surface, in cells (see texel_sky_visibility)
+SURFACE_OFFSET = 1e-3
 
 #: receivers per work item of the parallel search (measured: 1024 beats static halves by 5-8%)
 PARALLEL_CHUNK = 1024
@@ -104,10 +113,11 @@ def direction_offsets(texel_ids: np.ndarray, directions: int) -> np.ndarray:
 def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: np.ndarray,
                          face_normals: np.ndarray, texel_ids: np.ndarray, directions: int,
                          search: str = "hierarchical", weighting: str = "cosine",
-                         progress=None) -> np.ndarray:
+                         surface_offset: float | None = None, progress=None) -> np.ndarray:
     """Sky visibility of lightmap texels by the horizon search.
 
-    Offsets the receivers (:func:`receiver_points`), rotates each texel's
+    Offsets the receivers (off the surface for triangle leaves, by
+    :func:`receiver_points` for columns), rotates each texel's
     direction set (:func:`direction_offsets`), orders the texels once in
     Morton order of their buffer cell (spatial locality keeps the pyramid in
     cache), and searches and integrates them in chunks that bound the
@@ -125,6 +135,11 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     search : {'hierarchical', 'brute'}
     weighting : {'cosine', 'solid_angle'}
         See :func:`baker.sky.sky_visibility`.
+    surface_offset : float, optional
+        How far off its surface, along the normal, a texel sees the triangles
+        from (triangle leaves and the near field), metres: the ray bake's
+        origin offset, so both see coplanar and touching geometry alike.
+        Default ``SURFACE_OFFSET`` cells.
     progress : callable(done, total), optional
         Called after each chunk.
 
@@ -138,12 +153,14 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     _check_search(search)
     normals = np.ascontiguousarray(normals, np.float64)
     phi0 = direction_offsets(texel_ids, directions)
-    receivers = receiver_points(positions, normals, buffer.cell_size, face_normals)
+    if surface_offset is None:
+        surface_offset = SURFACE_OFFSET * buffer.cell_size
+    # triangles are seen from the surface itself; the slope-scaled offset is for columns
+    near_points = positions + normals * surface_offset
+    receivers = (near_points if buffer.triangle_leaves else
+                 receiver_points(positions, normals, buffer.cell_size, face_normals))
     gx, gy = _grid_coordinates(buffer, receivers)
     order = _morton_order(gx, gy)
-    # the near field is seen from the surface itself (the slope-scaled offset is
-    # for the columns of the far field)
-    near_points = positions + normals * (NEAR_OFFSET * buffer.cell_size)
     visibility = np.empty(len(receivers))
     merged = 0
     chunk = max(1024, SEARCH_CHUNK_QUERIES // directions)
@@ -181,8 +198,8 @@ def horizon_profile(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarra
     ----------
     buffer : HeightBuffer
     points : (N, 3) float64
-        Receivers (already offset, see :func:`receiver_points`), metres,
-        same frame as the buffer.
+        Receivers (already offset: off the surface for triangle leaves, see
+        :func:`receiver_points` for columns), metres, same frame as the buffer.
     normals : (N, 3) float64
         Unit normals; they set the tangent-plane lower limit per azimuth.
     phi0 : (N,) float64
@@ -256,11 +273,12 @@ def _profile_in_order(buffer, gx, gy, z, normals, phi0, directions, search, weig
     else:
         gap_start, gaps = np.zeros(1, np.int32), np.zeros((0, 2), np.float32)
     near = buffer.near_field
-    if near > 0:
-        cell_start, cell_triangles, triangles = buffer.cell_triangles
+    if buffer.cell_triangles is not None:
+        cell_start, cell_triangles, cell_tops, triangles = buffer.cell_triangles
     else:
         cell_start = np.zeros(1, np.int64)
         cell_triangles = np.zeros(0, np.int32)
+        cell_tops = np.zeros(0)
         triangles = np.zeros((0, 3, 3))
     seen = np.full(len(triangles), -1, np.int64)
     # chunks of receivers handed to threads as they free up: costs vary a lot
@@ -269,9 +287,9 @@ def _profile_in_order(buffer, gx, gy, z, normals, phi0, directions, search, weig
         _search(values, offsets, widths, heights, buffer.cell_size, gap_start, gaps,
                 np.ascontiguousarray(gx), np.ascontiguousarray(gy), np.ascontiguousarray(z),
                 np.ascontiguousarray(normals), np.ascontiguousarray(phi0), directions,
-                search == "hierarchical", weighting == "cosine", near,
+                search == "hierarchical", weighting == "cosine", near, buffer.triangle_leaves,
                 np.ascontiguousarray(near_points, np.float64), cell_start, cell_triangles,
-                triangles, seen, out, hidden, merged)
+                cell_tops, triangles, seen, out, hidden, merged)
     return HorizonProfile(out, hidden, merged)
 
 
@@ -295,8 +313,8 @@ def _morton_order(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
 
 @numba.njit(parallel=True, cache=True)
 def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz, normals,
-            phi0, K, hierarchical, cosine, near, near_points, cell_start, cell_triangles,
-            triangles, seen, out, hidden, merged):
+            phi0, K, hierarchical, cosine, near, triangle_leaves, near_points, cell_start,
+            cell_triangles, cell_tops, triangles, seen, out, hidden, merged):
     dphi = 2.0 * np.pi / K
     cos_step = np.cos(dphi)
     sin_step = np.sin(dphi)
@@ -340,7 +358,9 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz,
                                           dy, tangent, bands)
             best, count, m = _march(values, offsets, widths, heights, top, mroot, cell,
                                     gap_start, gaps, layered, ox, oy, gz[n], dx, dy, best,
-                                    hierarchical, bands, count, near / cell)
+                                    hierarchical, bands, count, near / cell, triangle_leaves,
+                                    cell_start, cell_triangles, cell_tops, triangles,
+                                    near_points[n])
             m += m0
             out[n, k] = np.arctan(best)
             merges += m
@@ -357,10 +377,14 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz,
 
 @numba.njit(cache=True)
 def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, layered,
-           ox, oy, z, dx, dy, best, hierarchical, bands, count, near_cells):
+           ox, oy, z, dx, dy, best, hierarchical, bands, count, near_cells, triangle_leaves,
+           cell_start, cell_triangles, cell_tops, triangles, point):
     """March one ray: the tangent of the top of the lowest blocked band, from ``best``.
 
-    Tangents are (height - z) / horizontal distance.  A solid column (a cell
+    Tangents are (height - z) / horizontal distance.  With triangle leaves a
+    crossed cell blocks what its triangles do inside the crossing
+    (:func:`_cell_sections`, seen from ``point``, the receiver in metres),
+    from the receiver's own cell on.  Otherwise a solid column (a cell
     without gaps) blocks every tangent below (H - z) / t_mid, its top seen at
     the middle of the ray's crossing [t_in, t_out] (a wall anywhere in the
     cell is on average there).  A layered cell blocks exactly the tangents for
@@ -370,8 +394,8 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
     one contiguous band.  Blocked bands that do not touch the lowest one are
     kept in ``bands`` ((capacity, 2) tangents, ascending).
 
-    Cells the ray leaves within ``near_cells`` are the near field's (answered
-    from the triangles by :func:`_near_field`), not evaluated here.
+    Column cells the ray leaves within ``near_cells`` are the near field's
+    (answered from the triangles by :func:`_near_field`), not evaluated here.
 
     Returns (best, bands in use, bands merged because the capacity ran out).
     """
@@ -390,8 +414,10 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
     h0 = heights[0]
     i = int(np.floor(ox))
     j = int(np.floor(oy))
-    # the receiver's own cell is skipped: its column may hold geometry beside the point
-    if (i + bx - ox) * inv_dx <= (j + by - oy) * inv_dy:
+    # a column of the receiver's own cell may hold geometry beside the point: skipped
+    if triangle_leaves:
+        pass
+    elif (i + bx - ox) * inv_dx <= (j + by - oy) * inv_dy:
         i += sx
     else:
         j += sy
@@ -441,7 +467,15 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
         tx_exit = (i + bx - ox) * inv_dx
         ty_exit = (j + by - oy) * inv_dy
         t_out = min(tx_exit, ty_exit)
-        if height > -np.inf and t_out > near_cells:
+        if triangle_leaves:
+            t_in = max(t_in, 0.0)  # the receiver's own cell
+            if height - z > best * t_in * cell:
+                best, count, m = _cell_sections(cell_start[c], cell_start[c + 1],
+                                                cell_triangles, cell_tops, triangles, point,
+                                                dx, dy, t_in * cell, t_out * cell, best,
+                                                bands, count)
+                merged += m
+        elif height > -np.inf and t_out > near_cells:
             first = gap_start[c] if layered else 0
             last = gap_start[c + 1] if layered else 0
             if last > first:
@@ -594,47 +628,86 @@ def _near_field(local, bounds, triangles, point, near, dx, dy, best, bands):
     """
     count = 0
     merged = 0
-    px, py, pz = point[0], point[1], point[2]
-    mx, my = -dy, dx  # normal of the vertical plane of the azimuth
     for k in range(len(local)):
         if bounds[k, 0] <= 0.0 or bounds[k, 0] <= best * bounds[k, 1]:
             continue
-        t_id = local[k]
-        # where the triangle's edges cross the plane: at most two points (t, z)
-        found = 0
-        t0 = z0 = t1 = z1 = 0.0
-        for e in range(3):
-            a = triangles[t_id, e]
-            b = triangles[t_id, (e + 1) % 3]
-            sa = mx * (a[0] - px) + my * (a[1] - py)
-            sb = mx * (b[0] - px) + my * (b[1] - py)
-            if (sa > 0.0) == (sb > 0.0) or sa == sb:
-                continue
-            u = sa / (sa - sb)
-            qt = dx * (a[0] + u * (b[0] - a[0]) - px) + dy * (a[1] + u * (b[1] - a[1]) - py)
-            qz = a[2] + u * (b[2] - a[2])
-            if found == 0:
-                t0, z0 = qt, qz
-            else:
-                t1, z1 = qt, qz
-            found += 1
-        if found < 2:
-            continue
-        # keep the part ahead of the receiver and within the near field
-        if t0 > t1:
-            t0, z0, t1, z1 = t1, z1, t0, z0
-        lo_t = max(t0, 1e-9 * near)
-        hi_t = min(t1, near)
-        if hi_t < lo_t:
-            continue
-        if t1 - t0 > 1e-12 * near:
-            za = z0 + (z1 - z0) * (lo_t - t0) / (t1 - t0)
-            zb = z0 + (z1 - z0) * (hi_t - t0) / (t1 - t0)
-            ta = (za - pz) / lo_t
-            tb = (zb - pz) / hi_t
-        else:  # a vertical segment: one distance, a range of heights
-            ta = (min(z0, z1) - pz) / lo_t
-            tb = (max(z0, z1) - pz) / lo_t
-        best, count, m = _block(min(ta, tb), max(ta, tb), best, bands, count)
-        merged += m
+        found, lower, upper = _section(triangles[local[k]], point, dx, dy, 1e-9 * near, near)
+        if found:
+            best, count, m = _block(lower, upper, best, bands, count)
+            merged += m
     return best, count, merged
+
+
+@numba.njit(cache=True, inline="always")
+def _cell_sections(first, last, ids, tops, triangles, point, dx, dy, t_lo, t_hi, best,
+                   bands, count):
+    """Blocked bands of one azimuth from the triangles ``ids[first:last]`` of a crossed
+    cell, within its crossing [t_lo, t_hi] (metres).  They come highest first by
+    ``tops``, so the first whose top cannot rise above the best tangent ends the
+    cell.  Returns (best, bands in use, bands joined)."""
+    merged = 0
+    z = point[2]
+    for e in range(first, last):
+        if tops[e] - z <= best * t_lo:
+            break
+        found, lower, upper = _section(triangles[ids[e]], point, dx, dy, max(t_lo, 1e-12),
+                                       t_hi)
+        if found:
+            best, count, m = _block(lower, upper, best, bands, count)
+            merged += m
+    return best, count, merged
+
+
+@numba.njit(cache=True, inline="always")
+def _section(tri, point, dx, dy, t_lo, t_hi):
+    """The tangents a triangle blocks along one azimuth between horizontal
+    distances t_lo and t_hi (metres, 0 < t_lo) from ``point``.
+
+    The triangle meets the vertical half-plane of the azimuth in a segment;
+    along it the tangent (z - z_p) / t is monotone, so its part in
+    [t_lo, t_hi] blocks exactly the band between its ends' tangents.
+    Returns (found, lower, upper).
+    """
+    px, py, pz = point[0], point[1], point[2]
+    mx, my = -dy, dx  # normal of the vertical plane of the azimuth
+    # signed distances of the corners from the plane, once each
+    s0 = mx * (tri[0, 0] - px) + my * (tri[0, 1] - py)
+    s1 = mx * (tri[1, 0] - px) + my * (tri[1, 1] - py)
+    s2 = mx * (tri[2, 0] - px) + my * (tri[2, 1] - py)
+    if (s0 > 0.0 and s1 > 0.0 and s2 > 0.0) or (s0 <= 0.0 and s1 <= 0.0 and s2 <= 0.0):
+        return False, 0.0, 0.0
+    # where the edges cross the plane: two points (t, z)
+    found = 0
+    t0 = z0 = t1 = z1 = 0.0
+    for e in range(3):
+        a = tri[e]
+        b = tri[(e + 1) % 3]
+        sa = s0 if e == 0 else (s1 if e == 1 else s2)
+        sb = s1 if e == 0 else (s2 if e == 1 else s0)
+        if (sa > 0.0) == (sb > 0.0):
+            continue
+        u = sa / (sa - sb)
+        qt = dx * (a[0] + u * (b[0] - a[0]) - px) + dy * (a[1] + u * (b[1] - a[1]) - py)
+        qz = a[2] + u * (b[2] - a[2])
+        if found == 0:
+            t0, z0 = qt, qz
+        else:
+            t1, z1 = qt, qz
+        found += 1
+    if found < 2:
+        return False, 0.0, 0.0
+    if t0 > t1:
+        t0, z0, t1, z1 = t1, z1, t0, z0
+    lo_t = max(t0, t_lo)
+    hi_t = min(t1, t_hi)
+    if hi_t < lo_t:
+        return False, 0.0, 0.0
+    if t1 - t0 > 1e-12 * t_hi:
+        za = z0 + (z1 - z0) * (lo_t - t0) / (t1 - t0)
+        zb = z0 + (z1 - z0) * (hi_t - t0) / (t1 - t0)
+        ta = (za - pz) / lo_t
+        tb = (zb - pz) / hi_t
+    else:  # a vertical segment: one distance, a range of heights
+        ta = (min(z0, z1) - pz) / lo_t
+        tb = (max(z0, z1) - pz) / lo_t
+    return True, min(ta, tb), max(ta, tb)

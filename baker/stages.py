@@ -121,8 +121,8 @@ def find_covered(work: Work, advance) -> dict:
 
 
 def height_buffer(work: Work, advance) -> dict:
-    """Adds ``buffer``: the height buffer, its pyramid, gaps and near-field triangle
-    lists, its cell chosen within the memory bound."""
+    """Adds ``buffer``: the height buffer, its pyramid, gaps and triangle lists (for
+    triangle leaves or the near field), its cell chosen within the memory bound."""
     opt = work.config.horizon
     lo, hi = work.lo - work.centre, work.hi - work.centre
     cell = opt.cell_size or 1.0 / work.config.atlas.texels_per_unit
@@ -134,16 +134,18 @@ def height_buffer(work: Work, advance) -> dict:
         while shape[0] * shape[1] * BYTES_PER_CELL > bound:
             cell *= max(1.01, np.sqrt(shape[0] * shape[1] * BYTES_PER_CELL / bound))
             origin, shape = buffer_grid(lo[:2], hi[:2], cell, BUFFER_MARGIN_CELLS)
-        near = 2.0 * cell if opt.near_field is None else opt.near_field
+        triangles = opt.leaves == "triangles"
+        # triangle leaves answer every cell from its triangles: no near field to add
+        near = 0.0 if triangles else 2.0 * cell if opt.near_field is None else opt.near_field
         buffer = build_height_buffer(work.corners, origin, cell, shape, opt.max_gaps,
-                                     opt.min_gap, near)
+                                     opt.min_gap, near, triangles)
         if buffer.nbytes <= bound:
             break
         if opt.cell_size is not None:
             raise BakerError(
                 f"{work.scene.name}: the height buffer of {shape[1]} x {shape[0]} cells of "
                 f"{cell:g} m needs {buffer.nbytes / 2**20:,.0f} MiB with its gaps and "
-                f"near-field triangles, over horizon.max_buffer_mb = {opt.max_buffer_mb:g}; "
+                f"triangle lists, over horizon.max_buffer_mb = {opt.max_buffer_mb:g}; "
                 "raise horizon.cell_size, set it to null, or raise horizon.max_buffer_mb")
         capped = True
         cell *= max(1.01, np.sqrt(buffer.nbytes / bound))
@@ -151,14 +153,15 @@ def height_buffer(work: Work, advance) -> dict:
     info = {"cell_size": cell, "rows": shape[0], "columns": shape[1],
             "levels": len(buffer.levels), "megabytes": round(buffer.nbytes / 2**20, 3),
             "max_megabytes": opt.max_buffer_mb, "capped_by_memory_bound": bool(capped),
-            "layers": buffer.layer_info, "near_field": near}
+            "leaves": opt.leaves, "layers": buffer.layer_info, "near_field": near}
     return {"buffer": buffer, "paths": {**work.paths, "horizon": {"height_buffer": info}}}
 
 
 def search(work: Work, advance) -> dict:
     """Fills the ``visibility`` channel of the searched texels by the horizon search,
     and counts the covered ones whose point lies inside the buffer's solid (the
-    ground under a closed building), whose sky no method sees."""
+    ground under a closed building, but also a wall's foot under its eave: the
+    buffer's solid is conservative, so they are still searched)."""
     texels, opt, index = work.texels, work.config.horizon, np.flatnonzero(work.searched)
     covered = index[work.covered[index]]
     points = receiver_points(texels.position[covered], texels.normal[covered],
@@ -171,7 +174,7 @@ def search(work: Work, advance) -> dict:
     work.channels["visibility"][index], merged = texel_sky_visibility(
         work.buffer, texels.position[index], texels.normal[index], texels.face_normal[index],
         work.texel_ids[index], opt.directions, opt.search, work.config.sky.weighting,
-        progress=advance)
+        surface_offset=work.epsilon, progress=advance)
     path = dict(work.paths["horizon"], texels=len(index), queries=len(index) * opt.directions,
                 bands_joined=merged, covered_in_solid=int(sealed.sum()))
     return {"paths": {**work.paths, "horizon": path}}

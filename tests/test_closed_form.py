@@ -66,10 +66,13 @@ def test_embree_bake_matches_closed_form(name, weighting):
 
 
 def test_canyon_error_shrinks_with_cell_size():
+    """Column leaves converge with the cell; triangle leaves are exact at any cell."""
     case = CASES["street_canyon"]
-    coarse = bake_case(case, "cosine", directions=K, cell_size=0.5)
-    fine = bake_case(case, "cosine", directions=K, cell_size=0.125)
+    coarse = bake_case(case, "cosine", directions=K, cell_size=0.5, leaves="columns")
+    fine = bake_case(case, "cosine", directions=K, cell_size=0.125, leaves="columns")
     assert np.abs(fine[0] - fine[1]).mean() < np.abs(coarse[0] - coarse[1]).mean() / 2.5
+    exact = bake_case(case, "cosine", directions=K, cell_size=0.5)
+    assert np.abs(exact[0] - exact[1]).mean() < np.abs(fine[0] - fine[1]).mean() / 4
 
 
 def test_embree_error_shrinks_at_least_like_one_over_sqrt_samples():

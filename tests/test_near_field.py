@@ -1,4 +1,5 @@
-"""The near field: the first metres around a texel answered from the triangles themselves."""
+"""The near field of column leaves: the first metres around a texel answered from the
+triangles themselves; and triangle leaves, which answer every cell so."""
 
 from __future__ import annotations
 
@@ -16,12 +17,13 @@ TURN_30 = np.array([[np.cos(np.pi / 6), -np.sin(np.pi / 6), 0, 0],
                     [np.sin(np.pi / 6), np.cos(np.pi / 6), 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
 
 
-def _oblique_wall_errors(near_field):
+def _oblique_wall_errors(near_field, leaves="columns"):
     """Ground 5 cm to 3 m from a long 4 m wall turned 30 degrees off the grid axes."""
     scene = Scene([shapes.box("wall", (-0.2, -200, 0), (0.0, 200, 4.0)),
                    shapes.plane("ground", 30, 40, centre=(15, 0, 0))], name="wall")
     result = bake(scene.transformed(TURN_30),
-                  config_from_overrides({"directions": 64, "near_field": near_field}))
+                  config_from_overrides({"directions": 64, "near_field": near_field,
+                                         "leaves": leaves}))
     p = (result.texels.position + result.centre) @ TURN_30[:3, :3]  # the wall's own frame
     near = ((result.texels.normal[:, 2] > 0.999) & (np.abs(p[:, 2]) < 1e-6)
             & (p[:, 0] > 0.05) & (p[:, 0] < 3) & (np.abs(p[:, 1]) < 15))
@@ -30,7 +32,7 @@ def _oblique_wall_errors(near_field):
 
 
 def test_ground_beside_an_oblique_wall():
-    """0.5 m cells (the default density): columns put the oblique wall up to a cell too
+    """0.5 m cells (the default density), column leaves: columns put the oblique wall up to a cell too
     near, an error of up to 0.22 within 3 m; the near field of two cells cuts it to
     under 0.1, four cells to under 0.06."""
     columns = _oblique_wall_errors(0.0)
@@ -39,6 +41,9 @@ def test_ground_beside_an_oblique_wall():
     assert np.abs(default).max() < 0.1 and abs(default.mean()) < 0.035
     wider = _oblique_wall_errors(2.0)
     assert np.abs(wider).max() < 0.06
+    # triangle leaves see the wall itself all along every ray
+    triangles = _oblique_wall_errors(None, "triangles")
+    assert np.abs(triangles).max() < 0.005
 
 
 def test_a_wall_in_front_blocks_exactly_its_own_tangents():
