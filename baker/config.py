@@ -6,8 +6,8 @@ for each job of a batch file::
     scene:   {up_axis: y, scale: 1.0}
     shading: {method: horizon}
     atlas:   {texels_per_unit: 2.0, max_page_size: 2048, padding: 2, max_memory_mb: 8192}
-    horizon: {directions: 16, search: hierarchical, leaves: triangles, cell_size: null,
-              max_buffer_mb: 512, max_gaps: 4, min_gap: null, near_field: null}
+    horizon: {directions: 16, search: hierarchical, cell_size: null, max_buffer_mb: 512,
+              max_gaps: 4, min_gap: null, near_field: null}
     rays:    {samples: 256, max_distance: null, seed: 0}
     sky:     {weighting: cosine, sky_color: [1, 1, 1]}
     output:  {exr_dtype: half}
@@ -110,10 +110,6 @@ class HorizonOptions(_Checked):
                                                          doc="azimuths per texel"))
     search: str = field(default="hierarchical", metadata=_choice(
         "hierarchical", "brute", doc="pyramid traversal, or every cell (identical results)"))
-    leaves: str = field(default="triangles", metadata=_choice(
-        "triangles", "columns", doc=(
-            "what a crossed cell hides: exactly what its triangles do, or a solid column "
-            "with its gaps (the seed paper's buffer: less memory, coarser)")))
     cell_size: float | None = field(default=None, metadata=_number(
         0.0, lo_open=True, optional=True, doc="height-buffer cell side in metres (null: one texel)"))
     max_buffer_mb: float = field(default=512.0, metadata=_number(
@@ -124,8 +120,10 @@ class HorizonOptions(_Checked):
     min_gap: float | None = field(default=None, metadata=_number(
         0.0, optional=True, doc="gaps thinner than this (metres) are filled; null: half a cell"))
     near_field: float | None = field(default=None, metadata=_number(
-        0.0, optional=True, doc=("with column leaves, metres around a texel answered from "
-                                 "the triangles themselves; null: two cells")))
+        0.0, optional=True, doc=(
+            "metres from a texel within which cells are answered exactly from their "
+            "triangles, columns beyond; 0: columns everywhere (the seed paper's buffer); "
+            "null: 80 cells")))
 
 
 @dataclass(frozen=True)

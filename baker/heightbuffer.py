@@ -55,14 +55,12 @@ class HeightBuffer:
     layer_info : dict
         What building the gaps found and filled (for the report).
     near_field : float
-        Distance from a receiver, metres, within which the search answers from
-        the triangles themselves (0: the buffer everywhere).
-    triangle_leaves : bool
-        Whether the search answers every crossed cell from its triangles
-        (``cell_triangles``), the tops and pyramid only bounding what a cell
-        or block can hide; otherwise cells are solid columns with their gaps.
+        Distance from a receiver, metres, within which the search answers the
+        cells a ray enters from their triangles (``cell_triangles``), the tops
+        and pyramid only bounding what a cell or block can hide; beyond, cells
+        are solid columns with their gaps (0: columns everywhere).
     cell_triangles : tuple or None
-        For triangle leaves and the near field: (start (cells + 1,) int64, ids
+        For the near field: (start (cells + 1,) int64, ids
         (P,) int32, tops (P,) float64, triangles (F, 3, 3) float64); the
         triangles over cell c are ``ids[start[c]:start[c + 1]]``, highest first
         by ``tops``, the triangle's highest z over the cell (an upper bound).
@@ -75,7 +73,6 @@ class HeightBuffer:
     gaps: np.ndarray | None = None
     layer_info: dict = dataclasses.field(default_factory=dict)
     near_field: float = 0.0
-    triangle_leaves: bool = False
     cell_triangles: tuple | None = None
 
     @property
@@ -158,8 +155,7 @@ def buffer_grid(xy_min: np.ndarray, xy_max: np.ndarray, cell_size: float,
 
 def build_height_buffer(triangles: np.ndarray, origin: np.ndarray, cell_size: float,
                         shape: tuple[int, int], max_gaps: int = 0,
-                        min_gap: float | None = None, near_field: float = 0.0,
-                        triangle_leaves: bool = False) -> HeightBuffer:
+                        min_gap: float | None = None, near_field: float = 0.0) -> HeightBuffer:
     """Rasterise triangles from above into a max-height buffer, its pyramid and gaps.
 
     Parameters
@@ -179,11 +175,7 @@ def build_height_buffer(triangles: np.ndarray, origin: np.ndarray, cell_size: fl
         Gaps thinner than this (metres) are filled; None is half a cell.
     near_field : float
         Metres around a receiver answered from the triangles (see
-        :attr:`HeightBuffer.near_field`).
-    triangle_leaves : bool
-        Keep every cell's triangles for the search to answer cells from
-        (:attr:`HeightBuffer.triangle_leaves`).  Without it or a near field
-        no triangle lists are kept.
+        :attr:`HeightBuffer.near_field`); 0 keeps no triangle lists.
     """
     tri = np.ascontiguousarray(triangles, np.float64)
     ox, oy, cell = float(origin[0]), float(origin[1]), float(cell_size)
@@ -194,12 +186,11 @@ def build_height_buffer(triangles: np.ndarray, origin: np.ndarray, cell_size: fl
                     none, none)
     buffer = HeightBuffer(origin=np.asarray(origin, np.float64), cell_size=cell,
                           levels=max_pyramid(heights))
-    if max_gaps <= 0 and near_field <= 0 and not triangle_leaves:
+    if max_gaps <= 0 and near_field <= 0:
         return buffer
     start, ids, lo, hi = _cell_slabs(tri, ox, oy, cell, heights)
-    if near_field > 0 or triangle_leaves:
+    if near_field > 0:
         buffer.near_field = float(near_field)
-        buffer.triangle_leaves = bool(triangle_leaves)
         # highest first: a cell's search stops at the first triangle too low to matter
         owner = np.repeat(np.arange(len(start) - 1), np.diff(start))
         order = np.lexsort((-hi, owner))

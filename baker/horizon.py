@@ -11,13 +11,13 @@ results:
 
 A crossed level-0 cell is answered in one of two ways:
 
-* with triangle leaves (``buffer.triangle_leaves``, the default bake), from
+* in the near field (the ray enters it within ``buffer.near_field``), from
   the triangles over it: each meets the vertical half-plane of the azimuth in
   a segment, whose part inside the cell's crossing blocks an exact band of
   tangents; the receiver's own cell included;
-* otherwise as a solid column seen at the middle of the ray's crossing,
+* beyond, as a solid column seen at the middle of the ray's crossing,
   ``(H - z) / t_mid`` (the seed paper's buffer), or by the segment rule where
-  the column has gaps, with an exact near field from the triangles.
+  the column has gaps.
 
 The hierarchical bound uses the ray's entry into the block, which bounds
 every such value (a cell's top bounds its triangles), and the jump lands on
@@ -49,6 +49,9 @@ BAND_CAPACITY = 8
 
 #: default distance a texel sees from off its surface, in cells (see texel_sky_visibility)
 SURFACE_OFFSET = 1e-3
+
+#: near field of the bake when the config leaves it null, in cells (docs/method.md, "Near field")
+NEAR_FIELD_CELLS = 80
 
 #: receivers per work item of the parallel search (measured: 1024 beats static halves by 5-8%)
 PARALLEL_CHUNK = 1024
@@ -116,8 +119,8 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
                          surface_offset: float | None = None, progress=None) -> np.ndarray:
     """Sky visibility of lightmap texels by the horizon search.
 
-    Offsets the receivers (off the surface for triangle leaves, by
-    :func:`receiver_points` for columns), rotates each texel's
+    Offsets the receivers (off the surface with a near field, by
+    :func:`receiver_points` for columns only), rotates each texel's
     direction set (:func:`direction_offsets`), orders the texels once in
     Morton order of their buffer cell (spatial locality keeps the pyramid in
     cache), and searches and integrates them in chunks that bound the
@@ -136,10 +139,10 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     weighting : {'cosine', 'solid_angle'}
         See :func:`baker.sky.sky_visibility`.
     surface_offset : float, optional
-        How far off its surface, along the normal, a texel sees the triangles
-        from (triangle leaves and the near field), metres: the ray bake's
-        origin offset, so both see coplanar and touching geometry alike.
-        Default ``SURFACE_OFFSET`` cells.
+        How far off its surface, along the normal, a texel sees from when
+        the buffer has a near field, metres: the ray bake's origin offset, so
+        both see coplanar and touching geometry alike.  Default
+        ``SURFACE_OFFSET`` cells.
     progress : callable(done, total), optional
         Called after each chunk.
 
@@ -155,10 +158,12 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     phi0 = direction_offsets(texel_ids, directions)
     if surface_offset is None:
         surface_offset = SURFACE_OFFSET * buffer.cell_size
-    # triangles are seen from the surface itself; the slope-scaled offset is for columns
-    near_points = positions + normals * surface_offset
-    receivers = (near_points if buffer.triangle_leaves else
-                 receiver_points(positions, normals, buffer.cell_size, face_normals))
+    # triangles are seen from the surface itself; the slope-scaled offset keeps
+    # columns around a receiver from shadowing it, so only a buffer of columns needs it
+    if buffer.near_field > 0:
+        receivers = positions + normals * surface_offset
+    else:
+        receivers = receiver_points(positions, normals, buffer.cell_size, face_normals)
     gx, gy = _grid_coordinates(buffer, receivers)
     order = _morton_order(gx, gy)
     visibility = np.empty(len(receivers))
@@ -166,9 +171,8 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     chunk = max(1024, SEARCH_CHUNK_QUERIES // directions)
     for start in range(0, len(order), chunk):
         part = order[start:start + chunk]
-        profile = _profile_in_order(buffer, gx[part], gy[part], receivers[part, 2],
-                                    normals[part], phi0[part], directions, search, weighting,
-                                    near_points[part])
+        profile = _profile_in_order(buffer, receivers[part], gx[part], gy[part],
+                                    normals[part], phi0[part], directions, search, weighting)
         visibility[part] = sky_visibility(profile.elevation, normals[part], phi0[part],
                                           weighting, profile.hidden)
         merged += int(profile.merged.sum())
@@ -190,16 +194,15 @@ class HorizonProfile(NamedTuple):
 
 def horizon_profile(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarray,
                     phi0: np.ndarray, directions: int, search: str = "hierarchical",
-                    weighting: str = "cosine", near_points: np.ndarray | None = None
-                    ) -> HorizonProfile:
+                    weighting: str = "cosine") -> HorizonProfile:
     """Horizon per receiver and azimuth.
 
     Parameters
     ----------
     buffer : HeightBuffer
     points : (N, 3) float64
-        Receivers (already offset: off the surface for triangle leaves, see
-        :func:`receiver_points` for columns), metres, same frame as the buffer.
+        Receivers (already offset: just off the surface with a near field,
+        by :func:`receiver_points` without), metres, same frame as the buffer.
     normals : (N, 3) float64
         Unit normals; they set the tangent-plane lower limit per azimuth.
     phi0 : (N,) float64
@@ -210,9 +213,6 @@ def horizon_profile(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarra
     search : {'hierarchical', 'brute'}
     weighting : {'cosine', 'solid_angle'}
         How ``hidden`` weighs the sky (as :func:`baker.sky.sky_visibility`).
-    near_points : (N, 3) float64, optional
-        Where the near field (``buffer.near_field``) is seen from; default
-        ``points``.
 
     Returns
     -------
@@ -232,11 +232,10 @@ def horizon_profile(buffer: HeightBuffer, points: np.ndarray, normals: np.ndarra
     points = np.ascontiguousarray(points, np.float64)
     gx, gy = _grid_coordinates(buffer, points)
     order = _morton_order(gx, gy)
-    near_points = points if near_points is None else np.asarray(near_points, np.float64)
-    found = _profile_in_order(buffer, gx[order], gy[order], points[order, 2],
+    found = _profile_in_order(buffer, points[order], gx[order], gy[order],
                               np.ascontiguousarray(normals, np.float64)[order],
                               np.ascontiguousarray(phi0, np.float64)[order], directions, search,
-                              weighting, near_points[order])
+                              weighting)
     out = HorizonProfile(np.empty_like(found.elevation), np.empty_like(found.hidden),
                          np.empty_like(found.merged))
     for mine, theirs in zip(out, found):
@@ -256,10 +255,8 @@ def _check_search(search: str) -> None:
         raise ValueError(f"search must be one of {SEARCH_MODES}, got {search!r}")
 
 
-def _profile_in_order(buffer, gx, gy, z, normals, phi0, directions, search, weighting,
-                      near_points):
-    """:class:`HorizonProfile` of receivers given in grid coordinates, as ordered;
-    ``near_points`` (N, 3) are where the near field is seen from."""
+def _profile_in_order(buffer, points, gx, gy, normals, phi0, directions, search, weighting):
+    """:class:`HorizonProfile` of receivers (N, 3) with their grid coordinates, as ordered."""
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
     out = np.empty((len(gx), directions), np.float32)
@@ -272,7 +269,6 @@ def _profile_in_order(buffer, gx, gy, z, normals, phi0, directions, search, weig
         gap_start, gaps = buffer.gap_start, buffer.gaps
     else:
         gap_start, gaps = np.zeros(1, np.int32), np.zeros((0, 2), np.float32)
-    near = buffer.near_field
     if buffer.cell_triangles is not None:
         cell_start, cell_triangles, cell_tops, triangles = buffer.cell_triangles
     else:
@@ -280,16 +276,15 @@ def _profile_in_order(buffer, gx, gy, z, normals, phi0, directions, search, weig
         cell_triangles = np.zeros(0, np.int32)
         cell_tops = np.zeros(0)
         triangles = np.zeros((0, 3, 3))
-    seen = np.full(len(triangles), -1, np.int64)
     # chunks of receivers handed to threads as they free up: costs vary a lot
     # between open ground and street canyons, and static halves leave a core idle
     with numba.parallel_chunksize(PARALLEL_CHUNK):
         _search(values, offsets, widths, heights, buffer.cell_size, gap_start, gaps,
-                np.ascontiguousarray(gx), np.ascontiguousarray(gy), np.ascontiguousarray(z),
-                np.ascontiguousarray(normals), np.ascontiguousarray(phi0), directions,
-                search == "hierarchical", weighting == "cosine", near, buffer.triangle_leaves,
-                np.ascontiguousarray(near_points, np.float64), cell_start, cell_triangles,
-                cell_tops, triangles, seen, out, hidden, merged)
+                np.ascontiguousarray(points, np.float64), np.ascontiguousarray(gx),
+                np.ascontiguousarray(gy), np.ascontiguousarray(normals),
+                np.ascontiguousarray(phi0), directions, search == "hierarchical",
+                weighting == "cosine", buffer.near_field / buffer.cell_size, cell_start,
+                cell_triangles, cell_tops, triangles, out, hidden, merged)
     return HorizonProfile(out, hidden, merged)
 
 
@@ -312,9 +307,9 @@ def _morton_order(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(parallel=True, cache=True)
-def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz, normals,
-            phi0, K, hierarchical, cosine, near, triangle_leaves, near_points, cell_start,
-            cell_triangles, cell_tops, triangles, seen, out, hidden, merged):
+def _search(values, offsets, widths, heights, cell, gap_start, gaps, points, gx, gy, normals,
+            phi0, K, hierarchical, cosine, near_cells, cell_start, cell_triangles, cell_tops,
+            triangles, out, hidden, merged):
     dphi = 2.0 * np.pi / K
     cos_step = np.cos(dphi)
     sin_step = np.sin(dphi)
@@ -334,9 +329,6 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz,
         bands = np.empty((BAND_CAPACITY, 2))
         hidden_sky = 0.0
         merges = 0
-        local, bounds = _near_triangles(n, near_points[n], near, cell, gx[n], gy[n],
-                                        widths[0], heights[0], cell_start, cell_triangles,
-                                        triangles, seen)
         # direction k by rotating direction k-1 by dphi: one cos/sin per receiver
         dx = np.cos(phi0[n])
         dy = np.sin(phi0[n])
@@ -354,17 +346,13 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz,
             if tangent == np.inf:
                 out[n, k] = np.pi / 2
                 continue
-            best, count, m0 = _near_field(local, bounds, triangles, near_points[n], near, dx,
-                                          dy, tangent, bands)
             best, count, m = _march(values, offsets, widths, heights, top, mroot, cell,
-                                    gap_start, gaps, layered, ox, oy, gz[n], dx, dy, best,
-                                    hierarchical, bands, count, near / cell, triangle_leaves,
-                                    cell_start, cell_triangles, cell_tops, triangles,
-                                    near_points[n])
-            m += m0
+                                    gap_start, gaps, layered, ox, oy, points[n], dx, dy,
+                                    tangent, hierarchical, bands, near_cells, cell_start,
+                                    cell_triangles, cell_tops, triangles)
             out[n, k] = np.arctan(best)
             merges += m
-            # the sky hidden by blocked bands above the lowest one (layered buffers only)
+            # the sky hidden by blocked bands above the lowest one (floating geometry)
             e_hi = np.arctan2(along, -nz) if nz < 0 else np.pi / 2
             for b in range(count):
                 lo = np.arctan(bands[b, 0])
@@ -377,14 +365,14 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, gx, gy, gz,
 
 @numba.njit(cache=True)
 def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, layered,
-           ox, oy, z, dx, dy, best, hierarchical, bands, count, near_cells, triangle_leaves,
-           cell_start, cell_triangles, cell_tops, triangles, point):
-    """March one ray: the tangent of the top of the lowest blocked band, from ``best``.
+           ox, oy, point, dx, dy, best, hierarchical, bands, near_cells, cell_start,
+           cell_triangles, cell_tops, triangles):
+    """March one ray from ``point`` (metres; (ox, oy) in cells): the tangent of the top
+    of the lowest blocked band, from ``best``.
 
-    Tangents are (height - z) / horizontal distance.  With triangle leaves a
-    crossed cell blocks what its triangles do inside the crossing
-    (:func:`_cell_sections`, seen from ``point``, the receiver in metres),
-    from the receiver's own cell on.  Otherwise a solid column (a cell
+    Tangents are (height - z) / horizontal distance.  A cell the ray enters
+    within ``near_cells`` blocks what its triangles do inside the crossing
+    (:func:`_cell_sections`), from the receiver's own cell on.  Beyond, a solid column (a cell
     without gaps) blocks every tangent below (H - z) / t_mid, its top seen at
     the middle of the ray's crossing [t_in, t_out] (a wall anywhere in the
     cell is on average there).  A layered cell blocks exactly the tangents for
@@ -394,11 +382,10 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
     one contiguous band.  Blocked bands that do not touch the lowest one are
     kept in ``bands`` ((capacity, 2) tangents, ascending).
 
-    Column cells the ray leaves within ``near_cells`` are the near field's
-    (answered from the triangles by :func:`_near_field`), not evaluated here.
-
     Returns (best, bands in use, bands merged because the capacity ran out).
     """
+    z = point[2]
+    count = 0
     # keep off the grid axes: a zero component would give 0 * inf crossing times
     if abs(dx) < 1e-12:
         dx = 1e-12 if dx >= 0.0 else -1e-12
@@ -414,8 +401,9 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
     h0 = heights[0]
     i = int(np.floor(ox))
     j = int(np.floor(oy))
-    # a column of the receiver's own cell may hold geometry beside the point: skipped
-    if triangle_leaves:
+    # without a near field the receiver's own column is skipped: it may hold
+    # geometry beside the point
+    if near_cells > 0.0:
         pass
     elif (i + bx - ox) * inv_dx <= (j + by - oy) * inv_dy:
         i += sx
@@ -467,7 +455,7 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
         tx_exit = (i + bx - ox) * inv_dx
         ty_exit = (j + by - oy) * inv_dy
         t_out = min(tx_exit, ty_exit)
-        if triangle_leaves:
+        if t_in < near_cells:
             t_in = max(t_in, 0.0)  # the receiver's own cell
             if height - z > best * t_in * cell:
                 best, count, m = _cell_sections(cell_start[c], cell_start[c + 1],
@@ -475,7 +463,7 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
                                                 dx, dy, t_in * cell, t_out * cell, best,
                                                 bands, count)
                 merged += m
-        elif height > -np.inf and t_out > near_cells:
+        elif height > -np.inf:
             first = gap_start[c] if layered else 0
             last = gap_start[c + 1] if layered else 0
             if last > first:
@@ -570,72 +558,6 @@ def _insert(lower, upper, bands, count):
         merged = 1
     return count, merged
 
-
-
-@numba.njit(cache=True)
-def _near_triangles(n, point, near, cell, gx, gy, width, height, cell_start, cell_triangles,
-                    triangles, seen):
-    """Ids of the triangles in the cells within ``near`` metres of a receiver, once each.
-
-    ``seen[t] == n`` marks triangle t as taken for receiver n: threads writing
-    it for other receivers can only cause a duplicate, which changes nothing.
-    """
-    if near <= 0.0:
-        return np.empty(0, np.int64), np.empty((0, 2))
-    reach = int(np.ceil(near / cell))
-    i0, j0 = int(np.floor(gx)), int(np.floor(gy))
-    total = 0
-    for j in range(max(0, j0 - reach), min(height, j0 + reach + 1)):
-        for i in range(max(0, i0 - reach), min(width, i0 + reach + 1)):
-            c = j * width + i
-            total += cell_start[c + 1] - cell_start[c]
-    local = np.empty(total, np.int64)
-    count = 0
-    for j in range(max(0, j0 - reach), min(height, j0 + reach + 1)):
-        for i in range(max(0, i0 - reach), min(width, i0 + reach + 1)):
-            c = j * width + i
-            for k in range(cell_start[c], cell_start[c + 1]):
-                t = cell_triangles[k]
-                if seen[t] != n:
-                    seen[t] = n
-                    local[count] = t
-                    count += 1
-    # what bounds each triangle's tangents: its top over the receiver and its
-    # horizontal distance (to its bounding box)
-    bounds = np.empty((count, 2))
-    for k in range(count):
-        tri = triangles[local[k]]
-        top = max(tri[0, 2], tri[1, 2], tri[2, 2])
-        ex = max(0.0, min(tri[0, 0], tri[1, 0], tri[2, 0]) - point[0],
-                 point[0] - max(tri[0, 0], tri[1, 0], tri[2, 0]))
-        ey = max(0.0, min(tri[0, 1], tri[1, 1], tri[2, 1]) - point[1],
-                 point[1] - max(tri[0, 1], tri[1, 1], tri[2, 1]))
-        bounds[k, 0] = top - point[2]
-        bounds[k, 1] = np.sqrt(ex * ex + ey * ey)
-    return local[:count], bounds
-
-
-@numba.njit(cache=True)
-def _near_field(local, bounds, triangles, point, near, dx, dy, best, bands):
-    """Blocked bands of one azimuth within ``near`` metres, from the triangles themselves.
-
-    Each triangle meets the vertical half-plane of the azimuth in a segment;
-    along it the tangent (z - z_p) / t is monotone, so the part with
-    0 < t <= near blocks exactly the band between its ends' tangents.
-    ``bounds`` (top above the receiver, horizontal distance) per triangle
-    skip the triangles that cannot rise above the best tangent so far.
-    Returns (best, bands in use, bands joined).
-    """
-    count = 0
-    merged = 0
-    for k in range(len(local)):
-        if bounds[k, 0] <= 0.0 or bounds[k, 0] <= best * bounds[k, 1]:
-            continue
-        found, lower, upper = _section(triangles[local[k]], point, dx, dy, 1e-9 * near, near)
-        if found:
-            best, count, m = _block(lower, upper, best, bands, count)
-            merged += m
-    return best, count, merged
 
 
 @numba.njit(cache=True, inline="always")

@@ -16,7 +16,7 @@ from .config import BakeConfig
 from .dilate import dilate_charts
 from .errors import BakerError
 from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
-from .horizon import receiver_points, texel_sky_visibility
+from .horizon import NEAR_FIELD_CELLS, receiver_points, texel_sky_visibility
 from .raster import Texels, rasterise_atlas
 from .rays import RayScene, surface_epsilon
 from .raysky import ray_sky_visibility
@@ -121,8 +121,8 @@ def find_covered(work: Work, advance) -> dict:
 
 
 def height_buffer(work: Work, advance) -> dict:
-    """Adds ``buffer``: the height buffer, its pyramid, gaps and triangle lists (for
-    triangle leaves or the near field), its cell chosen within the memory bound."""
+    """Adds ``buffer``: the height buffer, its pyramid, gaps and triangle lists (for the
+    near field), its cell chosen within the memory bound."""
     opt = work.config.horizon
     lo, hi = work.lo - work.centre, work.hi - work.centre
     cell = opt.cell_size or 1.0 / work.config.atlas.texels_per_unit
@@ -134,11 +134,9 @@ def height_buffer(work: Work, advance) -> dict:
         while shape[0] * shape[1] * BYTES_PER_CELL > bound:
             cell *= max(1.01, np.sqrt(shape[0] * shape[1] * BYTES_PER_CELL / bound))
             origin, shape = buffer_grid(lo[:2], hi[:2], cell, BUFFER_MARGIN_CELLS)
-        triangles = opt.leaves == "triangles"
-        # triangle leaves answer every cell from its triangles: no near field to add
-        near = 0.0 if triangles else 2.0 * cell if opt.near_field is None else opt.near_field
+        near = NEAR_FIELD_CELLS * cell if opt.near_field is None else opt.near_field
         buffer = build_height_buffer(work.corners, origin, cell, shape, opt.max_gaps,
-                                     opt.min_gap, near, triangles)
+                                     opt.min_gap, near)
         if buffer.nbytes <= bound:
             break
         if opt.cell_size is not None:
@@ -153,7 +151,7 @@ def height_buffer(work: Work, advance) -> dict:
     info = {"cell_size": cell, "rows": shape[0], "columns": shape[1],
             "levels": len(buffer.levels), "megabytes": round(buffer.nbytes / 2**20, 3),
             "max_megabytes": opt.max_buffer_mb, "capped_by_memory_bound": bool(capped),
-            "leaves": opt.leaves, "layers": buffer.layer_info, "near_field": near}
+            "layers": buffer.layer_info, "near_field": near}
     return {"buffer": buffer, "paths": {**work.paths, "horizon": {"height_buffer": info}}}
 
 

@@ -66,10 +66,10 @@ def test_embree_bake_matches_closed_form(name, weighting):
 
 
 def test_canyon_error_shrinks_with_cell_size():
-    """Column leaves converge with the cell; triangle leaves are exact at any cell."""
+    """Columns converge with the cell; the near field (the default) is exact at any cell."""
     case = CASES["street_canyon"]
-    coarse = bake_case(case, "cosine", directions=K, cell_size=0.5, leaves="columns")
-    fine = bake_case(case, "cosine", directions=K, cell_size=0.125, leaves="columns")
+    coarse = bake_case(case, "cosine", directions=K, cell_size=0.5, near_field=0)
+    fine = bake_case(case, "cosine", directions=K, cell_size=0.125, near_field=0)
     assert np.abs(fine[0] - fine[1]).mean() < np.abs(coarse[0] - coarse[1]).mean() / 2.5
     exact = bake_case(case, "cosine", directions=K, cell_size=0.5)
     assert np.abs(exact[0] - exact[1]).mean() < np.abs(fine[0] - fine[1]).mean() / 4

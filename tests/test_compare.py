@@ -28,8 +28,8 @@ def _bake(scene, **settings):
 
 def test_hybrid_fixes_the_covered_texels_of_the_village(village):
     reference = _bake(village, method="embree", samples=512, seed=99)
-    columns = _bake(village, directions=32, leaves="columns", max_gaps=0, near_field=0)  # the seed paper's
-    horizon = _bake(village, directions=32)  # triangle leaves
+    columns = _bake(village, directions=32, max_gaps=0, near_field=0)  # the seed paper's
+    horizon = _bake(village, directions=32)  # layers and the near field
     embree = _bake(village, method="embree", samples=256)
     hybrid = _bake(village, method="hybrid", directions=32, samples=256)
     covered = hybrid.covered

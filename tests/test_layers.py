@@ -6,9 +6,9 @@ cosine-weighted part is the view factor from a point to a parallel
 rectangle, the solid-angle part its solid angle over 2 pi; a point below the
 rectangle splits it into four rectangles that each have a corner above the
 point.  The slab's sides are above its bottom face, so they hide nothing more
-from below.  Tolerances: with triangle leaves (the default) only the 64
-directions err, by under 1e-3 whatever the cell; with column leaves the
-0.25 m cells make the slab up to a cell larger, by up to 0.025.
+from below.  Tolerances: with a near field over the whole slab only the 64
+directions err, by under 1e-3 whatever the cell; with columns (layered, no
+near field) the 0.25 m cells make the slab up to a cell larger, by up to 0.025.
 """
 
 from __future__ import annotations
@@ -51,13 +51,13 @@ SLABS = {
 }
 
 
-def _under_slab(name, cell, weighting="cosine", extra=(), leaves="triangles"):
+def _under_slab(name, cell, weighting="cosine", extra=(), near_field=200.0):
     """(baked, exact, result, mask) for ground texels under a slab, 1 m inside its edge."""
     lo, hi, height = SLABS[name]
     slab = shapes.box("slab", (*lo, height), (*hi, height + 0.5))
     ground = shapes.plane("ground", 160, 160)
     result = bake_instances([ground, slab, *extra], directions=64, cell_size=cell,
-                            weighting=weighting, leaves=leaves)
+                            weighting=weighting, near_field=near_field)
     p = world_positions(result)
     under = ((np.abs(p[:, 2]) < 1e-6) & (p[:, 0] > lo[0] + 1) & (p[:, 0] < hi[0] - 1)
              & (p[:, 1] > lo[1] + 1) & (p[:, 1] < hi[1] - 1)
@@ -70,20 +70,20 @@ def _under_slab(name, cell, weighting="cosine", extra=(), leaves="triangles"):
 @pytest.mark.parametrize("weighting", ["cosine", "solid_angle"])
 @pytest.mark.parametrize("name", list(SLABS))
 def test_sky_under_a_floating_slab_matches_the_closed_form(name, weighting):
-    """Triangle leaves: exact but for the directions, whatever the cell.  Column
-    leaves with gaps, 0.25 m cells: the conservative cells make the slab up to a
-    cell larger, so the bake is darker, by at most 0.025 (0.013 on average)."""
+    """The near field over the whole slab: exact but for the directions, whatever the
+    cell.  Layered columns, 0.25 m cells: the conservative cells make the slab up to
+    a cell larger, so the bake is darker, by at most 0.025 (0.013 on average)."""
     baked, exact, _, under = _under_slab(name, 0.25, weighting)
     assert np.abs(baked - exact).max() < 1e-3
     coarse, _, _, _ = _under_slab(name, 1.0, weighting)
     np.testing.assert_allclose(coarse, baked, rtol=0, atol=1e-9)
-    baked, exact, result, under = _under_slab(name, 0.25, weighting, leaves="columns")
+    baked, exact, result, under = _under_slab(name, 0.25, weighting, near_field=0)
     error = baked - exact
     assert np.abs(error).max() < 0.025 and -0.016 < error.mean() < 0
     # the solid-column buffer of the seed paper sees no sky there: to it these
     # texels are inside solid
     columns = bake_instances(result.scene.instances, directions=64, cell_size=0.25,
-                             weighting=weighting, max_gaps=0, leaves="columns")
+                             weighting=weighting, max_gaps=0, near_field=0)
     assert columns.visibility[under].max() < 0.05
     assert columns.report["paths"]["horizon"]["covered_in_solid"] >= under.sum()
     gaps = result.report["paths"]["horizon"]["height_buffer"]["layers"]
@@ -94,8 +94,8 @@ def test_sky_under_a_floating_slab_matches_the_closed_form(name, weighting):
 
 
 def test_column_slab_error_halves_with_the_cell():
-    coarse = _under_slab("bridge deck", 0.25, leaves="columns")
-    fine = _under_slab("bridge deck", 0.125, leaves="columns")
+    coarse = _under_slab("bridge deck", 0.25, near_field=0)
+    fine = _under_slab("bridge deck", 0.125, near_field=0)
     assert np.abs(fine[0] - fine[1]).max() < 0.6 * np.abs(coarse[0] - coarse[1]).max()
 
 
@@ -132,8 +132,8 @@ def test_a_height_field_bakes_identically_with_and_without_layers():
     y, x = np.mgrid[0:40, 0:40] * 1.0
     z = 3 * np.sin(x / 6) * np.cos(y / 9) + rng.normal(0, 0.2, x.shape)
     terrain = shapes.heightfield("terrain", z, 1.0)
-    layered = bake_instances([terrain], leaves="columns")
-    plain = bake_instances([terrain], max_gaps=0, leaves="columns")
+    layered = bake_instances([terrain], near_field=0)
+    plain = bake_instances([terrain], max_gaps=0, near_field=0)
     np.testing.assert_array_equal(layered.visibility, plain.visibility)
     assert layered.buffer.gaps is None
 
@@ -152,11 +152,10 @@ def _triangles(instances):
     return np.concatenate([inst.world_vertices()[inst.faces] for inst in instances])
 
 
-def _layered_buffer(instances, cell=0.3, max_gaps=4, triangle_leaves=False):
+def _layered_buffer(instances, cell=0.3, max_gaps=4, near_field=0.0):
     tri = _triangles(instances)
     origin, shape = buffer_grid(np.array([-12.0, -12.0]), np.array([12.0, 12.0]), cell, 2)
-    return build_height_buffer(tri, origin, cell, shape, max_gaps,
-                               triangle_leaves=triangle_leaves)
+    return build_height_buffer(tri, origin, cell, shape, max_gaps, near_field=near_field)
 
 
 def _receivers(rng, n):
@@ -167,13 +166,13 @@ def _receivers(rng, n):
     return np.column_stack([xy, rng.uniform(0.0, 2.0, n)]), normals
 
 
-@pytest.mark.parametrize("triangle_leaves", [False, True])
-def test_hierarchical_equals_brute_on_layered_buffers(triangle_leaves):
+@pytest.mark.parametrize("near_field", [0.0, 4.0, 100.0])
+def test_hierarchical_equals_brute_on_layered_buffers(near_field):
     rng = np.random.default_rng(7)
     ground = shapes.plane("ground", 30, 30)
     for trial in range(4):
         buffer = _layered_buffer([ground, *_floating_boxes(rng, 12)], max_gaps=1 + trial,
-                                 triangle_leaves=triangle_leaves)
+                                 near_field=near_field)
         assert buffer.layered
         points, normals = _receivers(rng, 3000)
         phi0 = direction_offsets(np.arange(len(points)), 24)
@@ -204,16 +203,17 @@ def _visibility(buffer, points, normals, k=16):
 
 
 @common
-@given(seed=st.integers(0, 10_000), count=st.integers(1, 10), triangle_leaves=st.booleans())
-def test_adding_geometry_never_raises_visibility(seed, count, triangle_leaves):
+@given(seed=st.integers(0, 10_000), count=st.integers(1, 10),
+       near_field=st.sampled_from([0.0, 100.0]))
+def test_adding_geometry_never_raises_visibility(seed, count, near_field):
     rng = np.random.default_rng(seed)
     base = [shapes.plane("ground", 30, 30), *_floating_boxes(rng, count)]
     more = base + _floating_boxes(rng, 1)
     points, normals = _receivers(rng, 400)
-    before = _layered_buffer(base, triangle_leaves=triangle_leaves)
-    if not triangle_leaves:
+    before = _layered_buffer(base, near_field=near_field)
+    if not near_field:
         points = receiver_points(points, normals, before.cell_size)
-    assert (_visibility(_layered_buffer(more, triangle_leaves=triangle_leaves), points, normals)
+    assert (_visibility(_layered_buffer(more, near_field=near_field), points, normals)
             <= _visibility(before, points, normals) + 1e-12).all()
 
 

@@ -1,5 +1,4 @@
-"""The near field of column leaves: the first metres around a texel answered from the
-triangles themselves; and triangle leaves, which answer every cell so."""
+"""The near field: the cells a ray enters within it answered from their triangles."""
 
 from __future__ import annotations
 
@@ -17,13 +16,12 @@ TURN_30 = np.array([[np.cos(np.pi / 6), -np.sin(np.pi / 6), 0, 0],
                     [np.sin(np.pi / 6), np.cos(np.pi / 6), 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
 
 
-def _oblique_wall_errors(near_field, leaves="columns"):
+def _oblique_wall_errors(near_field):
     """Ground 5 cm to 3 m from a long 4 m wall turned 30 degrees off the grid axes."""
     scene = Scene([shapes.box("wall", (-0.2, -200, 0), (0.0, 200, 4.0)),
                    shapes.plane("ground", 30, 40, centre=(15, 0, 0))], name="wall")
     result = bake(scene.transformed(TURN_30),
-                  config_from_overrides({"directions": 64, "near_field": near_field,
-                                         "leaves": leaves}))
+                  config_from_overrides({"directions": 64, "near_field": near_field}))
     p = (result.texels.position + result.centre) @ TURN_30[:3, :3]  # the wall's own frame
     near = ((result.texels.normal[:, 2] > 0.999) & (np.abs(p[:, 2]) < 1e-6)
             & (p[:, 0] > 0.05) & (p[:, 0] < 3) & (np.abs(p[:, 1]) < 15))
@@ -32,18 +30,17 @@ def _oblique_wall_errors(near_field, leaves="columns"):
 
 
 def test_ground_beside_an_oblique_wall():
-    """0.5 m cells (the default density), column leaves: columns put the oblique wall up to a cell too
-    near, an error of up to 0.22 within 3 m; the near field of two cells cuts it to
-    under 0.1, four cells to under 0.06."""
+    """0.5 m cells (the default density): columns put the oblique wall up to a cell too
+    near, an error of up to 0.22 within 3 m; a near field of two cells cuts it to
+    under 0.1, four cells to under 0.06, and the default (80 cells) to under 0.005."""
     columns = _oblique_wall_errors(0.0)
     assert np.abs(columns).max() > 0.2
+    two_cells = _oblique_wall_errors(1.0)
+    assert np.abs(two_cells).max() < 0.1 and abs(two_cells.mean()) < 0.035
+    four_cells = _oblique_wall_errors(2.0)
+    assert np.abs(four_cells).max() < 0.06
     default = _oblique_wall_errors(None)
-    assert np.abs(default).max() < 0.1 and abs(default.mean()) < 0.035
-    wider = _oblique_wall_errors(2.0)
-    assert np.abs(wider).max() < 0.06
-    # triangle leaves see the wall itself all along every ray
-    triangles = _oblique_wall_errors(None, "triangles")
-    assert np.abs(triangles).max() < 0.005
+    assert np.abs(default).max() < 0.005
 
 
 def test_a_wall_in_front_blocks_exactly_its_own_tangents():
