@@ -180,10 +180,12 @@ def _note_covered(report: dict, config: BakeConfig) -> None:
     """Say so when many texels lie where a solid-column buffer is blind."""
     texels = report["texels"]
     share = texels["covered_in_open_air"] / max(1, texels["baked"])
-    if config.shading.method == "horizon" and config.horizon.max_gaps == 0 and share > 0.05:
+    opt = config.horizon
+    if (config.shading.method == "horizon" and opt.max_gaps == 0 and opt.near_field == 0
+            and share > 0.05):
         print(f"baker: note: {share:.0%} of the texels have geometry straight above them "
-              "(eaves, porches, bridges), which solid columns hide; --set max_gaps=4 "
-              "models the space under them, --set method=hybrid ray-traces them",
+              "(eaves, porches, bridges), which solid columns hide; --set near_field=null "
+              "sees them from the triangles, --set method=hybrid ray-traces them",
               file=sys.stderr)
 
 
