@@ -41,6 +41,7 @@ def bake_report(result, work, seconds: dict[str, float], files: dict | None = No
                    "degenerate_faces": texels.degenerate_faces},
         "atlas": {"pages": atlas.pages, "width": atlas.width, "height": atlas.height,
                   "utilization": atlas.utilization, "from_cache": atlas.cached,
+                  "cache_problem": atlas.cache_problem,
                   "texels_per_unit_achieved": work.texel_density},
         "paths": _paths(work.paths, seconds),
         "skipped_meshes": list(scene.skipped_meshes),

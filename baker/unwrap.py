@@ -3,7 +3,11 @@
 xatlas runs in a child process, so its known crashes (a segfault on large
 smooth closed meshes) become a :class:`UnwrapError` instead of a dead
 pipeline, and results are cached on disk by a hash of the geometry plus the
-options, because unwrapping large scenes takes tens of seconds.
+options, because unwrapping large scenes takes tens of seconds.  A cache
+entry is never trusted: it carries a checksum and must unwrap exactly the
+meshes it is keyed by, or it is recomputed and replaced; a cache that cannot
+be written leaves the bake without it.  Either is told in
+:attr:`Atlas.cache_problem`, for the report and the command line.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import numpy as np
 from .errors import UnwrapError
 
 # bump when the cached layout's meaning changes
-_CACHE_VERSION = "1"
+_CACHE_VERSION = "2"
 
 
 @dataclass
@@ -61,6 +65,8 @@ class Atlas:
     utilization: list[float]
     meshes: list[MeshUV]
     cached: bool = False
+    #: what was wrong with the cache (an entry replaced, a folder not writable), or None
+    cache_problem: str | None = None
 
 
 def unwrap(meshes: list[tuple[np.ndarray, np.ndarray]], texels_per_unit: float,
@@ -85,18 +91,57 @@ def unwrap(meshes: list[tuple[np.ndarray, np.ndarray]], texels_per_unit: float,
     options = (float(texels_per_unit), int(max_page_size), int(padding))
     key = _cache_key(meshes, options)
     cache_file = Path(cache_dir) / f"unwrap-{key}.npz" if cache_dir else None
+    problem = None
     if cache_file is not None and cache_file.is_file():
         try:
-            return _load(cache_file)
-        except Exception:  # a damaged cache entry is recomputed, never trusted
-            cache_file.unlink(missing_ok=True)
+            atlas = _load(cache_file)
+            check_atlas(atlas, meshes)
+            return atlas
+        except Exception as exc:  # whatever is wrong with it, it is recomputed, never trusted
+            problem = f"{cache_file}: damaged unwrap cache entry ({exc}); recomputed and replaced"
     arrays = [(np.ascontiguousarray(v, np.float32), np.ascontiguousarray(f, np.uint32))
               for v, f in meshes]
     raw = _run_in_child(arrays, options)
     atlas = _from_raw(raw)
     if cache_file is not None:
-        _save(cache_file, raw)
+        try:
+            _save(cache_file, raw)
+        except OSError as exc:
+            problem = (f"{cache_file.parent}: cannot write the unwrap cache "
+                       f"({exc.strerror or exc}); baked without it (--no-cache, or set "
+                       "BAKER_CACHE_DIR to a writable folder)")
+    atlas.cache_problem = problem
     return atlas
+
+
+def check_atlas(atlas: Atlas, meshes: list[tuple[np.ndarray, np.ndarray]]) -> None:
+    """Raise ValueError unless ``atlas`` is a layout of exactly these (vertices, faces).
+
+    Every atlas face must copy its input face (``source_vertex[faces] == faces``
+    of the input), every index, page and UV be in range and finite: what later
+    stages index with, so a stale or tampered entry cannot crash or bend a bake.
+    """
+    if atlas.width < 1 or atlas.height < 1 or atlas.pages < 1:
+        raise ValueError(f"page size {atlas.width} x {atlas.height}, {atlas.pages} pages")
+    if len(atlas.meshes) != len(meshes):
+        raise ValueError(f"{len(atlas.meshes)} meshes for {len(meshes)}")
+    for k, (m, (vertices, faces)) in enumerate(zip(atlas.meshes, meshes)):
+        count = len(m.source_vertex)
+        shapes = (m.source_vertex.shape == (count,) and m.faces.shape == (len(faces), 3)
+                  and m.uv.shape == (count, 2) and m.page.shape == (count,)
+                  and m.chart.shape == (count,))
+        if not shapes:
+            raise ValueError(f"mesh {k}: array shapes do not match its {len(faces)} faces")
+        if len(faces) and (m.faces.min() < 0 or m.faces.max() >= count):
+            raise ValueError(f"mesh {k}: face index out of range")
+        if count and (m.source_vertex.min() < 0 or m.source_vertex.max() >= len(vertices)):
+            raise ValueError(f"mesh {k}: vertex index out of range")
+        if not np.array_equal(m.source_vertex[m.faces], faces):
+            raise ValueError(f"mesh {k}: faces are not the mesh's")
+        if count and (m.page.min() < 0 or m.page.max() >= atlas.pages or m.chart.min() < 0):
+            raise ValueError(f"mesh {k}: page or chart out of range")
+        if not (np.isfinite(m.uv).all() and (m.uv >= 0).all() and (m.uv <= 1).all()):
+            raise ValueError(f"mesh {k}: UVs outside 0..1")
 
 
 #: tries of a crashing unwrap: xatlas's worker threads crash now and then on inputs it
@@ -199,8 +244,20 @@ def _save_raw(path: Path, raw) -> None:
     for i, mesh in enumerate(raw["meshes"]):
         for name, value in zip(("vmap", "faces", "uv", "page", "chart"), mesh):
             arrays[f"{name}{i}"] = value
+    arrays["checksum"] = np.array(_checksum(arrays))
     with open(path, "wb") as fh:
         np.savez(fh, **arrays)
+
+
+def _checksum(arrays: dict) -> str:
+    """sha256 of every array but the checksum, by name, with dtype and shape."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        if name != "checksum":
+            value = np.ascontiguousarray(arrays[name])
+            h.update(f"{name}|{value.dtype.str}|{value.shape}|".encode())
+            h.update(value.tobytes())
+    return h.hexdigest()
 
 
 def _load(path: Path) -> Atlas:
@@ -208,11 +265,14 @@ def _load(path: Path) -> Atlas:
 
 
 def _load_raw(path: Path) -> dict:
-    with np.load(path) as data:
-        return {"width": data["width"], "height": data["height"], "pages": data["pages"],
-               "utilization": data["utilization"],
-               "meshes": [tuple(data[f"{n}{i}"] for n in ("vmap", "faces", "uv", "page", "chart"))
-                          for i in range(int(data["count"]))]}
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {name: data[name] for name in data.files}
+    if "checksum" not in arrays or str(arrays["checksum"]) != _checksum(arrays):
+        raise ValueError("checksum mismatch")
+    return {"width": arrays["width"], "height": arrays["height"], "pages": arrays["pages"],
+            "utilization": arrays["utilization"],
+            "meshes": [tuple(arrays[f"{n}{i}"] for n in ("vmap", "faces", "uv", "page", "chart"))
+                       for i in range(int(arrays["count"]))]}
 
 
 def _child_main(inputs: str, outputs: str) -> None:

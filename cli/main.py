@@ -198,6 +198,12 @@ def _warn_about_density(report: dict, config: BakeConfig) -> None:
               "largest mesh", file=sys.stderr)
 
 
+def _warn_about_cache(report: dict) -> None:
+    problem = report["atlas"]["cache_problem"]
+    if problem:
+        print(f"baker: warning: {problem}", file=sys.stderr)
+
+
 def _bake(args) -> int:
     from baker.pipeline import bake_file
 
@@ -208,6 +214,7 @@ def _bake(args) -> int:
                        progress=progress)
     report = result.report
     if not args.quiet:
+        _warn_about_cache(report)
         _warn_about_density(report, config)
         _note_covered(report, config)
         vis = report["visibility"]
@@ -240,6 +247,7 @@ def _compare(args) -> int:
                            progress=None if args.quiet else progress)
     if not args.quiet:
         for report, cfg in zip(summary["reports"], (config, against)):
+            _warn_about_cache(report)
             _warn_about_density(report, cfg)
         out = Path(args.out)
         print(format_table(summary))

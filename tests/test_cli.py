@@ -34,6 +34,17 @@ def test_demo_bake(tmp_path):
     assert "baker: note" not in proc.stderr
 
 
+def test_a_cache_folder_that_is_a_file_is_a_warning(tmp_path):
+    blocker = tmp_path / "cache"
+    blocker.write_text("not a folder")
+    proc = run("bake", "-o", tmp_path / "out", "--set", "texels_per_unit=1", cwd=tmp_path,
+               cache=blocker)
+    assert proc.returncode == 0, proc.stderr
+    warning = [line for line in proc.stderr.splitlines() if "warning" in line]
+    assert len(warning) == 1 and "cannot write the unwrap cache" in warning[0], proc.stderr
+    assert (tmp_path / "out" / "demo.lightmap.0.exr").is_file()
+
+
 def test_delft_bake_with_config_and_overrides(tmp_path):
     config = tmp_path / "job.yaml"
     config.write_text("horizon:\n  directions: 8\nsky:\n  weighting: solid_angle\n")

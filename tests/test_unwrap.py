@@ -46,7 +46,54 @@ def test_damaged_cache_entry_is_recomputed(tmp_path):
     unwrap(_boxes(1), 8, 2048, 2, cache_dir=tmp_path)
     entry = next(tmp_path.iterdir())
     entry.write_bytes(b"not an npz")
-    assert not unwrap(_boxes(1), 8, 2048, 2, cache_dir=tmp_path).cached
+    again = unwrap(_boxes(1), 8, 2048, 2, cache_dir=tmp_path)
+    assert not again.cached and str(entry) in again.cache_problem
+    assert unwrap(_boxes(1), 8, 2048, 2, cache_dir=tmp_path).cached  # replaced
+
+
+def _tamper(entry, change, checksum=True):
+    """Rewrite a cache entry with ``change(arrays)`` applied, its checksum redone or not."""
+    with np.load(entry) as data:
+        arrays = {name: data[name] for name in data.files}
+    change(arrays)
+    if checksum:
+        arrays["checksum"] = np.array(unwrap_module._checksum(arrays))
+    with open(entry, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+def _set(name, value):
+    def change(arrays):
+        arrays[name] = value(arrays[name])
+    return change
+
+
+@pytest.mark.parametrize("change, checksum, reason", [
+    (_set("uv0", lambda uv: uv + 1e-3), False, "checksum mismatch"),
+    (_set("page0", lambda page: page + 7), True, "page or chart out of range"),
+    (_set("vmap0", lambda vmap: vmap + 1000), True, "vertex index out of range"),
+    (_set("faces0", lambda faces: faces[::-1].copy()), True, "faces are not the mesh's"),
+    (_set("uv1", lambda uv: np.full_like(uv, np.nan)), True, "UVs outside 0..1"),
+    (_set("count", lambda count: count - 1), True, "1 meshes for 2"),
+    (_set("faces1", lambda faces: faces[:-1]), True, "array shapes"),
+])
+def test_a_cache_entry_must_unwrap_its_meshes(tmp_path, change, checksum, reason):
+    """Out-of-range pages once segfaulted every later bake, a short count dropped a
+    mesh, NaN UVs dropped texels: an entry is checked against its meshes first."""
+    first = unwrap(_boxes(2), 8, 2048, 2, cache_dir=tmp_path)
+    _tamper(next(tmp_path.iterdir()), change, checksum)
+    again = unwrap(_boxes(2), 8, 2048, 2, cache_dir=tmp_path)
+    assert not again.cached and reason in again.cache_problem
+    for a, b in zip(first.meshes, again.meshes):
+        np.testing.assert_array_equal(a.uv, b.uv)
+
+
+def test_an_unwritable_cache_is_a_note_not_a_failure(tmp_path):
+    blocker = tmp_path / "a file"
+    blocker.write_text("not a folder")
+    atlas = unwrap(_boxes(1), 8, 2048, 2, cache_dir=blocker)
+    assert not atlas.cached and "cannot write the unwrap cache" in atlas.cache_problem
+    assert blocker.read_text() == "not a folder"
 
 
 def test_crash_in_the_child_is_a_clear_error(tmp_path, monkeypatch):
