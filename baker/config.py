@@ -78,7 +78,7 @@ class ShadingOptions(_Checked):
 
 @dataclass(frozen=True)
 class RaysOptions(_Checked):
-    """The Embree ray bake (method embree, and covered texels of method hybrid)."""
+    """The Embree ray bake (method embree, and the texels method hybrid traces)."""
 
     samples: int = field(default=256, metadata=_number(1, 65536, integer=True,
                                                        doc="rays per texel"))

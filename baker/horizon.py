@@ -149,9 +149,9 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     Returns
     -------
     visibility : (N,) float64 in [0, 1]
-    merged : int
-        Blocked bands joined because :data:`BAND_CAPACITY` ran out (each
-        hides a little sky that is visible).
+    merged : (N,) int64
+        Blocked bands joined per texel because :data:`BAND_CAPACITY` ran out
+        (each hides a little sky that is visible).
     """
     _check_search(search)
     normals = np.ascontiguousarray(normals, np.float64)
@@ -167,7 +167,7 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     gx, gy = _grid_coordinates(buffer, receivers)
     order = _morton_order(gx, gy)
     visibility = np.empty(len(receivers))
-    merged = 0
+    merged = np.zeros(len(receivers), np.int64)
     chunk = max(1024, SEARCH_CHUNK_QUERIES // directions)
     for start in range(0, len(order), chunk):
         part = order[start:start + chunk]
@@ -175,7 +175,7 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
                                     normals[part], phi0[part], directions, search, weighting)
         visibility[part] = sky_visibility(profile.elevation, normals[part], phi0[part],
                                           weighting, profile.hidden)
-        merged += int(profile.merged.sum())
+        merged[part] = profile.merged
         if progress is not None:
             progress(min(len(order), start + chunk), len(order))
     return visibility, merged

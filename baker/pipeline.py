@@ -5,8 +5,9 @@
     rasterise        texels, per-face arrays           every bake
     covered          covered, searched/traced texels   every bake
     height buffer    buffer                            horizon, hybrid
-    search           visibility of searched texels     horizon, hybrid
-    rays             visibility of traced texels       embree, hybrid (covered texels)
+    search           visibility of searched texels,    horizon, hybrid
+                     texels the hybrid traces
+    rays             visibility of traced texels       embree, hybrid (texels it must trace)
     dilate           atlas pages                       every bake
     export           EXR pages and GLB                 bakes with an output folder
 

@@ -63,6 +63,8 @@ class Work:
     searched: np.ndarray | None = None
     traced: np.ndarray | None = None
     inside: np.ndarray | None = None
+    #: why the hybrid traces texels: reason -> texels (a texel may have several)
+    trace_reasons: dict[str, int] = field(default_factory=dict)
     #: per-texel result channels, name -> (N,) float64 (today: "visibility")
     channels: dict[str, np.ndarray] = field(default_factory=dict)
     buffer: HeightBuffer | None = None
@@ -105,17 +107,23 @@ def rasterise(work: Work, advance) -> dict:
 
 def find_covered(work: Work, advance) -> dict:
     """Adds ``covered`` (geometry straight above the texel, by an upward ray), which
-    texels are ``searched`` and ``traced``, the ``ray_scene``, and the result
-    channels and ``inside`` flags, zeroed for the shading stages to fill."""
+    texels are ``searched`` and ``traced`` (the hybrid adds to them after the
+    search), the ``ray_scene``, and the result channels and ``inside`` flags,
+    zeroed for the shading stages to fill."""
     texels, method = work.texels, work.config.shading.method
     extent = float(np.linalg.norm(work.hi - work.lo))
     epsilon = surface_epsilon(extent, 1.0 / work.config.atlas.texels_per_unit)
     ray_scene = RayScene(work.corners, threads=work.threads)
     covered = ray_scene.occluded(texels.position + texels.normal * epsilon,
                                  np.broadcast_to([0.0, 0.0, 1.0], texels.position.shape))
-    searched = ~covered if method == "hybrid" else np.full(len(texels), method == "horizon")
+    searched = np.full(len(texels), method != "embree")
+    reasons = {"method embree": len(texels)} if method == "embree" else {}
+    if method == "hybrid" and work.config.horizon.near_field == 0:
+        # plain columns are blind under eaves: those texels are traced, not searched
+        searched = ~covered
+        reasons = {"covered, no near field": int(covered.sum())}
     return {"epsilon": epsilon, "ray_scene": ray_scene, "covered": covered,
-            "searched": searched, "traced": ~searched,
+            "searched": searched, "traced": ~searched, "trace_reasons": reasons,
             "inside": np.zeros(len(texels), bool),
             "channels": {"visibility": np.zeros(len(texels))}}
 
@@ -159,7 +167,13 @@ def search(work: Work, advance) -> dict:
     """Fills the ``visibility`` channel of the searched texels by the horizon search,
     and counts the covered ones whose point lies inside the buffer's solid (the
     ground under a closed building, but also a wall's foot under its eave: the
-    buffer's solid is conservative, so they are still searched)."""
+    buffer's solid is conservative, so they are still searched).
+
+    For the hybrid, adds to ``traced`` the covered texels inside the buffer's
+    solid (``inside solid``): rays tell the ground under a closed building, to
+    be dilated over, from a space the conservative buffer closed.  (Texels
+    whose band lists ran out are only counted: on delft.glb 32 bands instead of
+    8 change no error to 1e-4.)"""
     texels, opt, index = work.texels, work.config.horizon, np.flatnonzero(work.searched)
     covered = index[work.covered[index]]
     points = receiver_points(texels.position[covered], texels.normal[covered],
@@ -174,8 +188,14 @@ def search(work: Work, advance) -> dict:
         work.texel_ids[index], opt.directions, opt.search, work.config.sky.weighting,
         surface_offset=work.epsilon, progress=advance)
     path = dict(work.paths["horizon"], texels=len(index), queries=len(index) * opt.directions,
-                bands_joined=merged, covered_in_solid=int(sealed.sum()))
-    return {"paths": {**work.paths, "horizon": path}}
+                bands_joined=int(merged.sum()), covered_in_solid=int(sealed.sum()))
+    out = {"paths": {**work.paths, "horizon": path}}
+    if work.config.shading.method == "hybrid":
+        traced = work.traced.copy()
+        traced[covered[sealed]] = True
+        out["traced"] = traced
+        out["trace_reasons"] = {**work.trace_reasons, "inside solid": int(sealed.sum())}
+    return out
 
 
 def trace(work: Work, advance) -> dict:
@@ -190,7 +210,8 @@ def trace(work: Work, advance) -> dict:
         opt.seed, work.epsilon, progress=advance)
     work.channels["visibility"][index] = found.visibility
     work.inside[index] = found.inside
-    path = {"texels": len(index), "rays": found.rays, "inside_geometry": int(found.inside.sum())}
+    path = {"texels": len(index), "reasons": work.trace_reasons, "rays": found.rays,
+            "inside_geometry": int(found.inside.sum())}
     return {"paths": {**work.paths, "rays": path}}
 
 

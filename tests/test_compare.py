@@ -26,32 +26,43 @@ def _bake(scene, **settings):
     return bake(scene, config_from_overrides(settings))
 
 
-def test_hybrid_fixes_the_covered_texels_of_the_village(village):
+def test_the_near_field_and_the_hybrid_fix_the_covered_texels_of_the_village(village):
     reference = _bake(village, method="embree", samples=512, seed=99)
     columns = _bake(village, directions=32, max_gaps=0, near_field=0)  # the seed paper's
     horizon = _bake(village, directions=32)  # layers and the near field
     embree = _bake(village, method="embree", samples=256)
     hybrid = _bake(village, method="hybrid", directions=32, samples=256)
+    plain_hybrid = _bake(village, method="hybrid", directions=32, samples=256, near_field=0)
     covered = hybrid.covered
     assert 0.2 < covered.mean() < 0.8  # eaves, the tree's canopy, under the houses
 
     err = {name: compare_bakes(reference, r)["errors"]
-           for name, r in (("columns", columns), ("horizon", horizon), ("hybrid", hybrid))}
+           for name, r in (("columns", columns), ("horizon", horizon), ("hybrid", hybrid),
+                           ("plain hybrid", plain_hybrid))}
     assert err["columns"]["covered"]["mean_abs"] > 0.05  # solid columns are blind under eaves
-    assert err["horizon"]["covered"]["mean_abs"] < 0.25 * err["columns"]["covered"]["mean_abs"]
-    assert err["hybrid"]["covered"]["mean_abs"] < 0.1 * err["columns"]["covered"]["mean_abs"]
-    # elsewhere the hybrid is the horizon bake, texel for texel
-    np.testing.assert_array_equal(hybrid.visibility[~covered], horizon.visibility[~covered])
+    for name in ("horizon", "hybrid", "plain hybrid"):
+        assert err[name]["covered"]["mean_abs"] < 0.1 * err["columns"]["covered"]["mean_abs"]
+    # the hybrid traces only the covered texels inside the buffer's solid (under the
+    # houses); every other texel is the horizon bake's
+    reasons = hybrid.report["paths"]["rays"]["reasons"]
+    assert hybrid.report["paths"]["rays"]["texels"] == reasons["inside solid"] > 0
+    changed = hybrid.visibility != horizon.visibility
+    assert changed.sum() <= reasons["inside solid"] and not changed[~covered].any()
 
-    # cost: the hybrid traces exactly the Embree bake's rays of the covered texels...
+    # without a near field the hybrid traces every covered texel: the Embree bake's
+    # rays of those texels...
+    layered_columns = _bake(village, directions=32, near_field=0)
+    np.testing.assert_array_equal(plain_hybrid.visibility[~covered],
+                                  layered_columns.visibility[~covered])
     embree_rays = embree.report["paths"]["rays"]["rays"]
-    hybrid_rays = hybrid.report["paths"]["rays"]["rays"]
+    hybrid_rays = plain_hybrid.report["paths"]["rays"]["rays"]
     assert hybrid_rays < embree_rays
-    assert hybrid.report["paths"]["rays"]["texels"] == covered.sum()
+    assert plain_hybrid.report["paths"]["rays"]["texels"] == covered.sum()
     # ...so its ray time is about the covered fraction of the Embree bake's (loose bound:
     # timings on a shared machine are noisy; benchmarks/ measures them properly)
     fraction = hybrid_rays / embree_rays
-    assert hybrid.report["seconds"]["rays"] < 2.0 * fraction * embree.report["seconds"]["rays"] + 0.5
+    assert (plain_hybrid.report["seconds"]["rays"]
+            < 2.0 * fraction * embree.report["seconds"]["rays"] + 0.5)
 
 
 def test_comparison_report_and_table():

@@ -7,6 +7,8 @@ import pytest
 from conftest import bake_instances, world_positions
 
 from baker import shapes
+from baker.config import config_from_overrides
+from baker.pipeline import bake
 from baker.raysky import sample_directions
 
 
@@ -77,12 +79,13 @@ def test_texels_inside_geometry_are_flagged_and_refilled():
     assert not result.inside[outside].any()
 
 
-def test_hybrid_uses_rays_exactly_for_covered_texels():
-    """A slab on the ground plane: hybrid = Embree under it, = horizon search elsewhere."""
+def test_hybrid_without_a_near_field_uses_rays_exactly_for_covered_texels():
+    """A slab on the ground plane, plain columns: hybrid = Embree under it, = horizon
+    search elsewhere."""
     scene = [shapes.box("slab", (-3, -3, 3), (3, 3, 3.3)), shapes.plane("ground", 20, 20)]
-    horizon = bake_instances(scene)
+    horizon = bake_instances(scene, near_field=0)
     embree = bake_instances(scene, method="embree", samples=64)
-    hybrid = bake_instances(scene, method="hybrid", samples=64)
+    hybrid = bake_instances(scene, method="hybrid", samples=64, near_field=0)
     covered = hybrid.covered
     assert covered.sum() > 100 and (~covered).sum() > 100
     np.testing.assert_array_equal(hybrid.visibility[~covered], horizon.visibility[~covered])
@@ -91,4 +94,27 @@ def test_hybrid_uses_rays_exactly_for_covered_texels():
     paths = hybrid.report["paths"]
     assert paths["horizon"]["texels"] == (~covered).sum()
     assert paths["rays"]["texels"] == covered.sum()
+    assert paths["rays"]["reasons"] == {"covered, no near field": covered.sum(),
+                                        "inside solid": 0}
     assert paths["rays"]["seconds"] > 0 and paths["horizon"]["seconds"] > 0
+
+
+def test_hybrid_traces_what_the_search_cannot_answer():
+    """The demo at default settings: the near field sees under its eaves, so the
+    hybrid traces only the covered texels inside the buffer's solid (the ground in
+    the closed building, which the rays flag inside)."""
+    scene = shapes.demo_scene()
+    horizon = bake(scene, config_from_overrides({}))
+    hybrid = bake(scene, config_from_overrides({"method": "hybrid", "samples": 64}))
+    paths = hybrid.report["paths"]
+    reasons = paths["rays"]["reasons"]
+    assert reasons["inside solid"] == paths["horizon"]["covered_in_solid"] > 1000
+    assert paths["horizon"]["texels"] == len(hybrid.texels)
+    assert paths["rays"]["texels"] == reasons["inside solid"]
+    # the other texels are the horizon bake's, texel for texel (only traced ones change)
+    changed = hybrid.visibility != horizon.visibility
+    assert 0 < changed.sum() <= reasons["inside solid"]
+    assert not changed[~hybrid.covered].any()
+    # the rays find the ground inside the building inside (dilated over, as Embree does);
+    # the rest were under the buffer's conservative solid only (a wall's foot by its eave)
+    assert 0 < hybrid.report["texels"]["inside_geometry"] < reasons["inside solid"]
