@@ -123,7 +123,7 @@ class HorizonOptions(_Checked):
         0.0, optional=True, doc=(
             "metres from a texel within which cells are answered exactly from their "
             "triangles, columns beyond; 0: columns everywhere (the seed paper's buffer); "
-            "null: 80 cells")))
+            "null: 80 cells; less than 4 cells counts as 4")))
 
 
 @dataclass(frozen=True)

@@ -53,6 +53,11 @@ SURFACE_OFFSET = 1e-3
 #: near field of the bake when the config leaves it null, in cells (docs/method.md, "Near field")
 NEAR_FIELD_CELLS = 80
 
+#: shortest near field, in cells: texels seen from the surface need no slope-scaled
+#: offset only if the columns right beside them are not used (measured on TestScene
+#: against Embree: RMSE 0.158 at 0.02 cells, worse than plain columns' 0.124; 0.018 at 4)
+NEAR_FIELD_MIN_CELLS = 4
+
 #: receivers per work item of the parallel search (measured: 1024 beats static halves by 5-8%)
 PARALLEL_CHUNK = 1024
 

@@ -16,7 +16,8 @@ from .config import BakeConfig
 from .dilate import dilate_charts
 from .errors import BakerError
 from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
-from .horizon import NEAR_FIELD_CELLS, receiver_points, texel_sky_visibility
+from .horizon import (NEAR_FIELD_CELLS, NEAR_FIELD_MIN_CELLS, receiver_points,
+                      texel_sky_visibility)
 from .raster import Texels, rasterise_atlas
 from .rays import RayScene, surface_epsilon
 from .raysky import ray_sky_visibility
@@ -143,6 +144,8 @@ def height_buffer(work: Work, advance) -> dict:
             cell *= max(1.01, np.sqrt(shape[0] * shape[1] * BYTES_PER_CELL / bound))
             origin, shape = buffer_grid(lo[:2], hi[:2], cell, BUFFER_MARGIN_CELLS)
         near = NEAR_FIELD_CELLS * cell if opt.near_field is None else opt.near_field
+        if near > 0:
+            near = max(near, NEAR_FIELD_MIN_CELLS * cell)
         buffer = build_height_buffer(work.corners, origin, cell, shape, opt.max_gaps,
                                      opt.min_gap, near)
         if buffer.nbytes <= bound:

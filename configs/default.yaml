@@ -17,7 +17,7 @@ horizon:
   max_buffer_mb: 512    # memory bound of the height buffer; cells grow to fit it
   max_gaps: 4           # open gaps kept per buffer column (under crowns, eaves); 0 = solid columns
   min_gap: null         # gaps thinner than this (metres) are filled; null = half a cell
-  near_field: null      # metres around a texel answered from the triangles; null = two cells
+  near_field: null      # metres within which cells are answered from their triangles; null = 80 cells
 rays:                   # the Embree bake (method embree, covered texels of hybrid)
   samples: 256          # stratified rays per texel
   max_distance: null    # ray length in metres; null = sky visibility, a number = ambient occlusion

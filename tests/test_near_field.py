@@ -76,3 +76,13 @@ def test_hierarchical_equals_brute_with_the_near_field():
     brute = horizon_profile(buffer, points, normals, phi0, 16, "brute")
     for a, b in zip(hier, brute):
         np.testing.assert_array_equal(a, b)
+
+
+def test_a_near_field_shorter_than_four_cells_is_four_cells():
+    """Texels seen from the surface would be shadowed by the columns beside them."""
+    scene = Scene([shapes.box("wall", (-0.2, -5, 0), (0.0, 5, 4.0)),
+                   shapes.plane("ground", 12, 12, centre=(6, 0, 0))], name="wall")
+    result = bake(scene, config_from_overrides({"near_field": 0.01, "cell_size": 0.5}))
+    assert result.report["paths"]["horizon"]["height_buffer"]["near_field"] == 2.0
+    plain = bake(scene, config_from_overrides({"near_field": 0, "cell_size": 0.5}))
+    assert plain.report["paths"]["horizon"]["height_buffer"]["near_field"] == 0.0
