@@ -109,8 +109,9 @@ def _parse_yaml(text: str, where: str):
                           "one") from None
 
 
-def load_config(path: str | None, overrides: list[str]) -> BakeConfig:
-    """Read the YAML file and the ``--set`` overrides into one validated config."""
+def load_config(path: str | None, overrides: list[str], flag: str = "--set") -> BakeConfig:
+    """Read the YAML file and the overrides into one validated config; errors name the
+    overrides by ``flag`` (the option they came from)."""
     data = {}
     if path is not None:
         try:
@@ -130,14 +131,14 @@ def load_config(path: str | None, overrides: list[str]) -> BakeConfig:
     for item in overrides:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. --set directions=64")
-        parsed[key.strip()] = _parse_yaml(value, f"--set {key.strip()}")
+            raise ConfigError(f"{flag} {item!r}: expected KEY=VALUE, e.g. {flag} directions=64")
+        parsed[key.strip()] = _parse_yaml(value, f"{flag} {key.strip()}")
     source = path or "config"
     if parsed:
         if data is not None and not isinstance(data, dict):
             config_from_dict(data, source)  # raises the top-level error
         data = apply_overrides(data or {}, parsed)
-        source = f"{path} with --set" if path else "--set"
+        source = f"{path} with {flag}" if path else flag
     return config_from_dict(data, source)
 
 
@@ -234,8 +235,9 @@ def _compare(args) -> int:
 
     config = load_config(args.config, args.overrides)
     if args.against_config or args.against_overrides:
+        # --set was checked above: what fails now is --against-set or --against
         against = load_config(args.against_config or args.config,
-                              args.overrides + args.against_overrides)
+                              args.overrides + args.against_overrides, "--against-set")
     else:
         against = dataclasses.replace(config, shading=ShadingOptions(method="embree"))
     lines = {}

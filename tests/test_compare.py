@@ -107,6 +107,10 @@ def test_compare_two_configs_and_refuse_different_texels(tmp_path):
     assert proc.returncode == 2
     assert "differ in 'atlas' settings" in proc.stderr and len(proc.stderr.splitlines()) == 1
     assert not (tmp_path / "bad").exists()
+    # a bad value is named by the option it came from
+    proc = run("compare", "-o", tmp_path / "bad", "--against-set", "near_field=-1",
+               cwd=tmp_path)
+    assert proc.returncode == 2 and proc.stderr.startswith("baker: error: --against-set:")
 
 
 def test_horizon_and_embree_agree_on_a_height_field():
