@@ -13,6 +13,8 @@ be written leaves the bake without it.  Either is told in
 from __future__ import annotations
 
 import hashlib
+import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -153,14 +155,18 @@ def _run_in_child(arrays, options):
     """Run :func:`_run_xatlas` in a fresh interpreter; a crash becomes an UnwrapError.
 
     A subprocess (not multiprocessing) so that the caller's main module is
-    never re-imported and no forked copy of numba's threads is made.
+    never re-imported and no forked copy of numba's threads is made.  The
+    child dies with its parent, and its folder is named by the parent's pid
+    so that one left by a killed bake is removed by the next.
     """
-    with tempfile.TemporaryDirectory(prefix="baker-unwrap-") as tmp:
+    _remove_orphaned_folders()
+    with tempfile.TemporaryDirectory(prefix=f"{_FOLDER_PREFIX}{os.getpid()}-") as tmp:
         inputs, outputs = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
         np.savez(inputs, options=np.asarray(options, np.float64), count=len(arrays),
                  **{f"v{i}": v for i, (v, _) in enumerate(arrays)},
                  **{f"f{i}": f for i, (_, f) in enumerate(arrays)})
-        command = [sys.executable, "-m", "baker.unwrap", str(inputs), str(outputs)]
+        command = [sys.executable, "-m", "baker.unwrap", str(inputs), str(outputs),
+                   str(os.getpid())]
         for _ in range(CRASH_ATTEMPTS):
             proc = subprocess.run(command, capture_output=True, text=True)
             if proc.returncode >= 0:
@@ -275,7 +281,44 @@ def _load_raw(path: Path) -> dict:
                        for i in range(int(arrays["count"]))]}
 
 
-def _child_main(inputs: str, outputs: str) -> None:
+#: temp folders of unwrap children: baker-unwrap-<parent pid>-<random>
+_FOLDER_PREFIX = "baker-unwrap-"
+
+
+def _remove_orphaned_folders() -> None:
+    """Remove the temp folders of unwrap children whose bake is no longer running."""
+    for folder in Path(tempfile.gettempdir()).glob(f"{_FOLDER_PREFIX}*-*"):
+        pid = folder.name[len(_FOLDER_PREFIX):].split("-", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
+
+
+def _die_with(parent: int) -> None:
+    """Have the kernel kill this process when its parent dies (Linux), and exit now
+    if the parent is already gone."""
+    try:
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):  # not Linux: the parent's kill on error still applies
+        pass
+    if os.getppid() != parent:
+        sys.exit(1)
+
+
+def _child_main(inputs: str, outputs: str, parent: str) -> None:
+    _die_with(int(parent))
     with np.load(inputs) as data:
         tpu, max_page, padding = data["options"]
         arrays = [(data[f"v{i}"], data[f"f{i}"]) for i in range(int(data["count"]))]
@@ -283,4 +326,4 @@ def _child_main(inputs: str, outputs: str) -> None:
 
 
 if __name__ == "__main__":
-    _child_main(*sys.argv[1:3])
+    _child_main(*sys.argv[1:4])

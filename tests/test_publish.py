@@ -138,3 +138,42 @@ def test_commit_refuses_a_file_that_appeared_under_an_output_name(tmp_path):
             pub.commit()
     assert (tmp_path / "a.txt").read_text() == "the user's"
     assert list((tmp_path / STORE / "scene").iterdir()) == []  # the generation is gone
+
+
+def _unwrap_children(folder: Path) -> list[int]:
+    """Pids of processes whose command line names ``folder`` (the unwrap child's)."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and str(folder) in (proc / "cmdline").read_bytes().decode():
+                pids.append(int(proc.name))
+        except OSError:
+            continue
+    return pids
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the child through /proc")
+def test_a_killed_bake_takes_its_unwrap_child_and_its_temp_folder_with_it(tmp_path,
+                                                                          delft_path):
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    env = dict(os.environ, BAKER_CACHE_DIR=str(tmp_path / "cache"), TMPDIR=str(temp))
+    proc = subprocess.Popen([str(BAKER), "bake", str(delft_path), "-o", str(tmp_path / "out"),
+                             "-q", "--no-cache"], env=env)
+    deadline = time.perf_counter() + 60
+    children = []
+    while not children and time.perf_counter() < deadline:
+        time.sleep(0.05)
+        children = [pid for folder in temp.glob("baker-unwrap-*")
+                    for pid in _unwrap_children(folder)]
+    assert children, "the unwrap child never started"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.perf_counter() + 5
+    while any(Path(f"/proc/{pid}").exists() for pid in children):
+        assert time.perf_counter() < deadline, "the unwrap child outlived its bake"
+        time.sleep(0.05)
+    assert list(temp.glob("baker-unwrap-*"))  # SIGKILL leaves the folder behind...
+    subprocess.run([str(BAKER), "bake", "-o", str(tmp_path / "demo"), "-q", "--no-cache"],
+                   env=env, check=True)
+    assert not list(temp.glob("baker-unwrap-*"))  # ...and the next bake removes it
