@@ -137,6 +137,8 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
     if path.suffix.lower() not in SCENE_SUFFIXES:
         raise SceneError(f"{path}: unsupported scene format '{path.suffix}'; "
                          f"use one of {', '.join(SCENE_SUFFIXES)}")
+    if path.suffix.lower() in (".gltf", ".glb"):
+        _check_required_extensions(path)
     try:
         loaded = trimesh.load(str(path), force="scene", process=False)
     except ImportError:
@@ -181,6 +183,54 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
     return Scene(instances=instances, name=path.stem,
                  output_frame=np.linalg.inv(Y_UP_TO_Z_UP), skipped_meshes=skipped,
                  read_with=options)
+
+
+#: prefixes of glTF extensions a file may require that change no geometry
+_GEOMETRY_NEUTRAL = ("KHR_materials_", "KHR_texture_", "EXT_texture_", "KHR_lights_punctual")
+
+#: what the required extensions baker cannot read would change (trimesh ignores them or
+#: misreads them: Draco meshes became zeros, quantized ones 32767 times too large)
+_UNREAD = {
+    "KHR_draco_mesh_compression": "Draco-compressed meshes",
+    "EXT_meshopt_compression": "meshopt-compressed buffers",
+    "KHR_mesh_quantization": "quantized vertex attributes",
+    "EXT_mesh_gpu_instancing": "GPU-instanced meshes",
+}
+
+
+def _check_required_extensions(path: Path) -> None:
+    """Refuse a glTF whose ``extensionsRequired`` names one that changes geometry and
+    that baker cannot decode: it would bake wrong, not fail."""
+    document = _gltf_json(path)
+    required = document.get("extensionsRequired") if isinstance(document, dict) else None
+    if not isinstance(required, list):
+        return
+    for name in required:
+        if isinstance(name, str) and not name.startswith(_GEOMETRY_NEUTRAL):
+            what = _UNREAD.get(name, "an extension baker does not know")
+            raise SceneError(f"{path}: requires the glTF extension {name} ({what}), which "
+                             "baker cannot read; export the scene without it")
+
+
+def _gltf_json(path: Path):
+    """The JSON document of a .gltf or .glb, or None where it cannot be read (trimesh
+    then reports the file as it finds it)."""
+    import json
+    import struct
+
+    try:
+        with open(path, "rb") as fh:
+            if path.suffix.lower() == ".gltf":
+                return json.loads(fh.read())
+            header = fh.read(20)
+            if len(header) < 20 or header[:4] != b"glTF":
+                return None
+            length, kind = struct.unpack("<II", header[12:20])
+            if kind != 0x4E4F534A or length > path.stat().st_size:  # "JSON"
+                return None
+            return json.loads(fh.read(length))
+    except (OSError, ValueError):
+        return None
 
 
 def _node_name(graph, node: str, geometry: str) -> str:

@@ -89,7 +89,44 @@ def _binary(t, name):
 
 
 #: bad input -> the one-line message it must give (every case: exit 2, nothing written)
+def _requiring(tmp_path, extension, suffix):
+    """A one-triangle glTF (or GLB) whose extensionsRequired names ``extension``."""
+    import base64
+    import json
+    import struct
+
+    data = struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0)
+    document = {
+        "asset": {"version": "2.0"}, "extensionsUsed": [extension],
+        "extensionsRequired": [extension], "scenes": [{"nodes": [0]}], "scene": 0,
+        "nodes": [{"mesh": 0}], "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                       "min": [0, 0, 0], "max": [1, 1, 0]}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}],
+        "buffers": [{"byteLength": 36}]}
+    path = tmp_path / f"needs{suffix}"
+    if suffix == ".gltf":
+        document["buffers"][0]["uri"] = ("data:application/octet-stream;base64,"
+                                         + base64.b64encode(data).decode())
+        path.write_text(json.dumps(document))
+    else:
+        text = json.dumps(document).encode().ljust(4 * -(-len(json.dumps(document)) // 4))
+        body = (struct.pack("<II", len(text), 0x4E4F534A) + text
+                + struct.pack("<II", len(data), 0x004E4942) + data)
+        path.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
+    return path
+
+
 BAD_INPUT = [
+    (lambda t: ["bake", _requiring(t, "KHR_draco_mesh_compression", ".glb")],
+     "needs.glb: requires the glTF extension KHR_draco_mesh_compression (Draco-compressed "
+     "meshes), which baker cannot read"),
+    (lambda t: ["bake", _requiring(t, "KHR_mesh_quantization", ".gltf")],
+     "requires the glTF extension KHR_mesh_quantization (quantized vertex attributes)"),
+    (lambda t: ["bake", _requiring(t, "EXT_meshopt_compression", ".glb")],
+     "EXT_meshopt_compression (meshopt-compressed buffers)"),
+    (lambda t: ["bake", _requiring(t, "VENDOR_made_up", ".gltf")],
+     "VENDOR_made_up (an extension baker does not know)"),
     (lambda t: ["bake", t / "missing.glb"], "missing.glb: no such file"),
     (lambda t: ["bake", t], "is a folder; give a scene file (.glb, .gltf, .obj, .ply)"),
     (lambda t: ["bake", "/dev/null"], "/dev/null: not a regular file (a pipe or device)"),
@@ -156,6 +193,13 @@ def test_bad_input_is_one_line_nonzero_and_writes_nothing(tmp_path, make_args, m
     assert (message.search(lines[0]) if isinstance(message, re.Pattern) else message in lines[0])
     assert "Traceback" not in proc.stderr
     assert not out.exists()
+
+
+def test_a_required_extension_that_changes_no_geometry_is_read(tmp_path):
+    path = _requiring(tmp_path, "KHR_materials_unlit", ".glb")
+    proc = run("bake", path, "-o", tmp_path / "out", "-q", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "out" / "needs.glb").is_file()
 
 
 def test_output_folder_that_is_not_writable(tmp_path):
