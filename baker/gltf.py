@@ -103,15 +103,18 @@ def write_glb(path: str | Path, scene: Scene, atlas: Atlas, page_pngs: list[byte
         # mesh gets the lightmap UVs as both (the same accessor)
         attributes.TEXCOORD_0 = attributes.TEXCOORD_1 if inst.uv0 is None else blob.accessor(
             inst.uv0[uv.source_vertex].astype(np.float32), "VEC2", _ARRAY_BUFFER)
-        face_page = uv.page[uv.faces[:, 0]]
+        matrix = scene.output_frame @ inst.to_world
+        # baking winds a mirrored node's faces counter-clockwise in the world; glTF
+        # has them clockwise under a mirroring matrix, as the file had them
+        faces = uv.faces[:, ::-1] if np.linalg.det(matrix[:3, :3]) < 0 else uv.faces
+        face_page = uv.page[faces[:, 0]]
         primitives = [
             pygltflib.Primitive(
                 attributes=attributes, material=int(page),
-                indices=blob.accessor(uv.faces[face_page == page].astype(np.uint32).ravel(),
+                indices=blob.accessor(faces[face_page == page].astype(np.uint32).ravel(),
                                       "SCALAR", _ELEMENT_ARRAY_BUFFER))
             for page in np.unique(face_page)]
         gltf.meshes.append(pygltflib.Mesh(name=inst.mesh_name, primitives=primitives))
-        matrix = scene.output_frame @ inst.to_world
         gltf.nodes.append(pygltflib.Node(
             name=inst.name, mesh=len(gltf.meshes) - 1,
             matrix=None if np.allclose(matrix, np.eye(4), atol=0, rtol=0)

@@ -167,12 +167,18 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
         has_normals = "vertex_normals" in mesh._cache.cache
         uv = getattr(mesh.visual, "uv", None)
         name = _unique(_node_name(loaded.graph, node, geometry_name), used)
+        to_world = frame @ np.asarray(transform, dtype=np.float64)
+        faces = np.asarray(faces, dtype=np.int64)
+        if np.linalg.det(to_world[:3, :3]) < 0:
+            # a mirroring node turns its triangles clockwise (glTF 2.0, 3.7.2.1): wind them
+            # back, so face normals point out as in the file
+            faces = faces[:, ::-1].copy()
         instances.append(MeshInstance(
             name=name,
             mesh_name=str(geometry_name),
             vertices=vertices,
-            faces=np.asarray(faces, dtype=np.int64),
-            to_world=frame @ np.asarray(transform, dtype=np.float64),
+            faces=faces,
+            to_world=to_world,
             normals=np.asarray(mesh.vertex_normals, dtype=np.float64) if has_normals else None,
             # trimesh flips v on load; store glTF's convention (v down)
             uv0=None if uv is None or len(uv) != len(vertices)

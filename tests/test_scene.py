@@ -62,3 +62,37 @@ def test_unsupported_format(tmp_path):
     path.write_bytes(b"x")
     with pytest.raises(SceneError, match="unsupported scene format '.fbx'"):
         load_scene(path)
+
+
+def test_a_mirrored_node_keeps_its_faces_outward(tmp_path):
+    """A node with scale (-1, 1, 1) turns its triangles clockwise (glTF 2.0): without
+    normals in the file, a ground plane mirrored so once baked black, every texel
+    'covered'.  Its faces are wound back, and it bakes as the unmirrored plane."""
+    from baker.config import config_from_overrides
+    from baker.pipeline import bake
+
+    ground = trimesh.Trimesh([[-5, 0, -5], [5, 0, -5], [5, 0, 5], [-5, 0, 5]],
+                             [[0, 2, 1], [0, 3, 2]], process=False)  # faces up (+y)
+    baked = {}
+    for name, mirror in (("plain", 1.0), ("mirrored", -1.0)):
+        scene = trimesh.Scene()
+        scene.add_geometry(ground, node_name="ground", geom_name="ground",
+                           transform=np.diag([mirror, 1, 1, 1]))
+        path = tmp_path / f"{name}.glb"
+        scene.export(path)
+        loaded = load_scene(path)
+        assert loaded.instances[0].normals is None
+        corners = loaded.instances[0].world_vertices()[loaded.instances[0].faces]
+        up = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])[:, 2]
+        assert (up > 0).all()  # face normals point up in the internal frame (z up)
+        baked[name] = bake(loaded, config_from_overrides({"directions": 8}),
+                           out_dir=tmp_path / name)
+        # the output GLB keeps the file's winding: read back, its faces point up again
+        again = load_scene(tmp_path / name / f"{name}.glb").instances[0]
+        corners = again.world_vertices()[again.faces]
+        assert (np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])[:, 2]
+                > 0).all()
+    assert not baked["mirrored"].covered.any()
+    np.testing.assert_allclose(np.sort(baked["mirrored"].visibility),
+                               np.sort(baked["plain"].visibility), atol=1e-9)
+    assert baked["mirrored"].visibility.min() > 0.99
