@@ -154,9 +154,9 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     Returns
     -------
     visibility : (N,) float64 in [0, 1]
-    merged : (N,) int64
-        Blocked bands joined per texel because :data:`BAND_CAPACITY` ran out
-        (each hides a little sky that is visible).
+    merged : int
+        Blocked bands joined because :data:`BAND_CAPACITY` ran out (each
+        hides a little sky that is visible).
     """
     _check_search(search)
     normals = np.ascontiguousarray(normals, np.float64)
@@ -172,7 +172,7 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     gx, gy = _grid_coordinates(buffer, receivers)
     order = _morton_order(gx, gy)
     visibility = np.empty(len(receivers))
-    merged = np.zeros(len(receivers), np.int64)
+    merged = 0
     chunk = max(1024, SEARCH_CHUNK_QUERIES // directions)
     for start in range(0, len(order), chunk):
         part = order[start:start + chunk]
@@ -180,7 +180,7 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
                                     normals[part], phi0[part], directions, search, weighting)
         visibility[part] = sky_visibility(profile.elevation, normals[part], phi0[part],
                                           weighting, profile.hidden)
-        merged[part] = profile.merged
+        merged += int(profile.merged.sum())
         if progress is not None:
             progress(min(len(order), start + chunk), len(order))
     return visibility, merged
@@ -408,12 +408,11 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
     j = int(np.floor(oy))
     # without a near field the receiver's own column is skipped: it may hold
     # geometry beside the point
-    if near_cells > 0.0:
-        pass
-    elif (i + bx - ox) * inv_dx <= (j + by - oy) * inv_dy:
-        i += sx
-    else:
-        j += sy
+    if near_cells <= 0.0:
+        if (i + bx - ox) * inv_dx <= (j + by - oy) * inv_dy:
+            i += sx
+        else:
+            j += sy
     level = 0
     merged = 0
     while i >= 0 and i < w0 and j >= 0 and j < h0:
@@ -562,7 +561,6 @@ def _insert(lower, upper, bands, count):
         count -= 1
         merged = 1
     return count, merged
-
 
 
 @numba.njit(cache=True, inline="always")

@@ -191,7 +191,7 @@ def search(work: Work, advance) -> dict:
         work.texel_ids[index], opt.directions, opt.search, work.config.sky.weighting,
         surface_offset=work.epsilon, progress=advance)
     path = dict(work.paths["horizon"], texels=len(index), queries=len(index) * opt.directions,
-                bands_joined=int(merged.sum()), covered_in_solid=int(sealed.sum()))
+                bands_joined=merged, covered_in_solid=int(sealed.sum()))
     out = {"paths": {**work.paths, "horizon": path}}
     if work.config.shading.method == "hybrid":
         traced = work.traced.copy()

@@ -97,7 +97,7 @@ def unwrap(meshes: list[tuple[np.ndarray, np.ndarray]], texels_per_unit: float,
     if cache_file is not None and cache_file.is_file():
         try:
             atlas = _load(cache_file)
-            check_atlas(atlas, meshes)
+            _check_atlas(atlas, meshes)
             return atlas
         except Exception as exc:  # whatever is wrong with it, it is recomputed, never trusted
             problem = f"{cache_file}: damaged unwrap cache entry ({exc}); recomputed and replaced"
@@ -116,7 +116,7 @@ def unwrap(meshes: list[tuple[np.ndarray, np.ndarray]], texels_per_unit: float,
     return atlas
 
 
-def check_atlas(atlas: Atlas, meshes: list[tuple[np.ndarray, np.ndarray]]) -> None:
+def _check_atlas(atlas: Atlas, meshes: list[tuple[np.ndarray, np.ndarray]]) -> None:
     """Raise ValueError unless ``atlas`` is a layout of exactly these (vertices, faces).
 
     Every atlas face must copy its input face (``source_vertex[faces] == faces``
@@ -298,8 +298,8 @@ def _alive(pid: int) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except PermissionError:  # someone else's process
-        return True
+    except PermissionError:  # alive, but someone else's
+        pass
     return True
 
 

@@ -190,19 +190,17 @@ def _note_covered(report: dict, config: BakeConfig) -> None:
               file=sys.stderr)
 
 
-def _warn_about_density(report: dict, config: BakeConfig) -> None:
+def _warn(report: dict, config: BakeConfig) -> None:
+    """The warnings of one bake's report: a cache that failed, charts shrunk to fit."""
+    problem = report["atlas"]["cache_problem"]
+    if problem:
+        print(f"baker: warning: {problem}", file=sys.stderr)
     achieved = report["atlas"]["texels_per_unit_achieved"]
     if achieved < 0.95 * config.atlas.texels_per_unit:
         print(f"baker: warning: charts were shrunk to fit {config.atlas.max_page_size}-texel "
               f"pages: {achieved:.3g} texels per metre instead of "
               f"{config.atlas.texels_per_unit:g}; raise atlas.max_page_size or split the "
               "largest mesh", file=sys.stderr)
-
-
-def _warn_about_cache(report: dict) -> None:
-    problem = report["atlas"]["cache_problem"]
-    if problem:
-        print(f"baker: warning: {problem}", file=sys.stderr)
 
 
 def _bake(args) -> int:
@@ -215,8 +213,7 @@ def _bake(args) -> int:
                        progress=progress)
     report = result.report
     if not args.quiet:
-        _warn_about_cache(report)
-        _warn_about_density(report, config)
+        _warn(report, config)
         _note_covered(report, config)
         vis = report["visibility"]
         print(f"baked {report['texels']['baked']} texels on {report['atlas']['pages']} page(s) "
@@ -249,8 +246,7 @@ def _compare(args) -> int:
                            progress=None if args.quiet else progress)
     if not args.quiet:
         for report, cfg in zip(summary["reports"], (config, against)):
-            _warn_about_cache(report)
-            _warn_about_density(report, cfg)
+            _warn(report, cfg)
         out = Path(args.out)
         print(format_table(summary))
         for name in [*summary["files"]["exr"], *summary["files"]["png"],
