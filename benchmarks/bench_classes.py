@@ -11,9 +11,11 @@ per texel class with its texels compared (to the first bake), a column group
 per bake with mean |d|, RMSE, p95 |d| and mean d, where d = bake - reference.
 
 The reference is the Embree bake at ``--reference-samples``, with the same
-scene and atlas settings (2 texels per metre for delft, 4 for the village).
-Its visibility is cached in ``$BAKER_CACHE_DIR`` (default ``~/.cache/baker``)
-as ``reference-<scene>-<texels per unit>-<samples>.npy``, with the texels'
+scene and atlas settings (2 texels per metre for delft, 4 for the village)
+and its own seed (``REFERENCE_SEED``), so its noise is independent of the
+Embree bakes it judges.  Its visibility is cached in ``$BAKER_CACHE_DIR``
+(default ``~/.cache/baker``) as
+``reference-<scene>-<texels per unit>-<samples>-seed<seed>.npy``, with the texels'
 page, column and row, so a later run reuses it while the atlas is the same.
 Texels inside geometry (by the reference's or the bake's rays) are left out,
 as ``baker compare`` does.  The overrides may not change the scene, atlas or
@@ -98,9 +100,16 @@ def timed_bake(scene: Scene, settings: dict, repeat: int) -> tuple[BakeResult, d
     return result, best
 
 
-def reference_settings(atlas: dict, samples: int) -> dict:
-    """Settings of the reference bake: Embree at ``samples`` on the scene's atlas."""
-    return {**atlas, "method": "embree", "samples": samples}
+#: seed of the reference's ray directions: not the bakes' default 0, so that Embree
+#: bakes and the reference do not share their Hammersley shifts and the reference's
+#: noise is independent of theirs (on delft it moves Embree 256's RMSE from 0.0060
+#: against a seed-0 reference to 0.0062: the shared shifts hardly mattered)
+REFERENCE_SEED = 1
+
+
+def reference_settings(atlas: dict, samples: int, seed: int = 0) -> dict:
+    """Settings of an Embree bake at ``samples`` on the scene's atlas."""
+    return {**atlas, "method": "embree", "samples": samples, "seed": seed}
 
 
 def check_comparable(settings: dict, atlas: dict) -> None:
@@ -125,9 +134,9 @@ def reference(scene: Scene, atlas: dict, samples: int,
     The cached entry is used when it holds the texels of ``like`` (same pages,
     columns and rows); otherwise the reference is baked and stored.
     """
-    config = config_from_overrides(reference_settings(atlas, samples))
+    config = config_from_overrides(reference_settings(atlas, samples, REFERENCE_SEED))
     path = cache_dir() / (f"reference-{scene.name}-{config.atlas.texels_per_unit:g}-"
-                          f"{samples}.npy")
+                          f"{samples}-seed{REFERENCE_SEED}.npy")
     keys = texel_keys(like)
     if path.is_file():
         stored = np.load(path)
