@@ -45,6 +45,7 @@ def bake_report(result, work, seconds: dict[str, float], files: dict | None = No
                   "texels_per_unit_achieved": work.texel_density},
         "paths": _paths(work.paths, seconds),
         "skipped_meshes": list(scene.skipped_meshes),
+        "notes": list(scene.notes),
     }
     for name, values in result.channels.items():
         report[name] = _stats(values)

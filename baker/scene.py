@@ -84,6 +84,10 @@ class Scene:
         Internal world frame to the output glTF frame (y up, metres).
     skipped_meshes : list of str
         Meshes without faces that were left out.
+    notes : list of str
+        What was read other than as the file has it, one line each (a
+        skinned mesh baked in its rest pose, primitives of lines or points
+        left out); the report and the command line show them.
     read_with : SceneOptions or None
         The up axis and scale the file was read with (None: built in memory,
         already z up in metres).
@@ -93,6 +97,7 @@ class Scene:
     name: str = "scene"
     output_frame: np.ndarray = field(default_factory=lambda: np.linalg.inv(Y_UP_TO_Z_UP))
     skipped_meshes: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
     read_with: SceneOptions | None = None
 
     def transformed(self, matrix: np.ndarray) -> "Scene":
@@ -121,8 +126,16 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
     Raises
     ------
     SceneError
-        Missing, unreadable or empty files, unsupported formats and
+        Missing, unreadable or empty files, unsupported formats, glTF
+        extensions that change geometry and cannot be decoded, references to
+        missing meshes or accessors, triangle indices past the vertices and
         non-finite vertices, with a one-line message naming the file.
+
+    Notes
+    -----
+    glTF is read by trimesh after a check of the document
+    (:func:`_read_gltf_document`): sparse accessors are applied and triangle
+    fans turned into triangles first, which trimesh would ignore or drop.
     """
     import trimesh  # deferred: trimesh is slow to import and only needed here
 
@@ -137,10 +150,14 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
     if path.suffix.lower() not in SCENE_SUFFIXES:
         raise SceneError(f"{path}: unsupported scene format '{path.suffix}'; "
                          f"use one of {', '.join(SCENE_SUFFIXES)}")
+    source, notes = str(path), []
     if path.suffix.lower() in (".gltf", ".glb"):
-        _check_required_extensions(path)
+        source, notes = _read_gltf_document(path)
     try:
-        loaded = trimesh.load(str(path), force="scene", process=False)
+        loaded = trimesh.load(source, force="scene", process=False,
+                              **({} if isinstance(source, str) else {
+                                  "file_type": "glb",
+                                  "resolver": trimesh.resolvers.FilePathResolver(path.parent)}))
     except ImportError:
         # trimesh reaches for an optional text-encoding detector when a text format
         # (OBJ, ASCII PLY) will not decode: the file is binary junk or corrupt
@@ -159,6 +176,12 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
             skipped.append(str(geometry_name))
             continue
         vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        faces = np.asarray(faces, dtype=np.int64)
+        if faces.min() < 0 or faces.max() >= len(vertices):
+            raise SceneError(f"{path}: mesh '{geometry_name}' has a triangle index "
+                             f"{int(faces.max() if faces.max() >= len(vertices) else faces.min())}"
+                             f" outside its {len(vertices)} vertices; the file is corrupt: "
+                             "re-export it")
         if not np.isfinite(vertices).all():
             raise SceneError(f"{path}: mesh '{geometry_name}' has non-finite vertex "
                              "coordinates (NaN or inf); fix or remove them in the source")
@@ -168,7 +191,6 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
         uv = getattr(mesh.visual, "uv", None)
         name = _unique(_node_name(loaded.graph, node, geometry_name), used)
         to_world = frame @ np.asarray(transform, dtype=np.float64)
-        faces = np.asarray(faces, dtype=np.int64)
         if np.linalg.det(to_world[:3, :3]) < 0:
             # a mirroring node turns its triangles clockwise (glTF 2.0, 3.7.2.1): wind them
             # back, so face normals point out as in the file
@@ -188,7 +210,7 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
         raise SceneError(f"{path}: the scene has no triangles to bake")
     return Scene(instances=instances, name=path.stem,
                  output_frame=np.linalg.inv(Y_UP_TO_Z_UP), skipped_meshes=skipped,
-                 read_with=options)
+                 notes=notes, read_with=options)
 
 
 #: prefixes of glTF extensions a file may require that change no geometry
@@ -204,11 +226,159 @@ _UNREAD = {
 }
 
 
-def _check_required_extensions(path: Path) -> None:
+#: glTF primitive modes (glTF 2.0, 3.7.2.1)
+_TRIANGLES, _TRIANGLE_FAN = 4, 6
+_SURFACE_MODES = (4, 5, 6)
+_MODE_NAMES = {0: "POINTS", 1: "LINES", 2: "LINE_LOOP", 3: "LINE_STRIP"}
+
+#: numpy dtype and components of glTF accessors
+_COMPONENT_DTYPE = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
+_TYPE_COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9,
+                    "MAT4": 16}
+
+
+def _read_gltf_document(path: Path):
+    """Check a glTF's document before trimesh reads it; returns (source, notes).
+
+    ``source`` is the path, or the file rewritten as GLB bytes (a
+    ``BytesIO``) where trimesh would misread it: sparse accessors applied
+    (trimesh ignores them: a tower's sparse top stayed where the base put
+    it) and triangle fans turned into triangle lists (trimesh drops them).
+    ``notes`` says what is baked other than the file has it.
+    """
+    document = _gltf_json(path)
+    if not isinstance(document, dict):
+        return str(path), []  # trimesh reports the file as it finds it
+    _check_required_extensions(path, document)
+    meshes = document.get("meshes") or []
+    accessors = document.get("accessors") or []
+    notes, rewrite = [], False
+    for n, node in enumerate(document.get("nodes") or []):
+        mesh = node.get("mesh") if isinstance(node, dict) else None
+        if mesh is not None and not (isinstance(mesh, int) and 0 <= mesh < len(meshes)):
+            raise SceneError(f"{path}: node '{node.get('name', n)}' names mesh {mesh!r}, but "
+                             f"the file has {len(meshes)} meshes; the file is corrupt: "
+                             "re-export it")
+        if isinstance(node, dict) and "skin" in node and mesh is not None:
+            notes.append(f"mesh '{_name(meshes[mesh], mesh)}' is skinned: baked in its rest "
+                         "pose, without the skeleton's pose")
+    for m, mesh in enumerate(meshes):
+        primitives = mesh.get("primitives") or [] if isinstance(mesh, dict) else []
+        dropped = {}
+        for prim in primitives:
+            if not isinstance(prim, dict):
+                continue
+            used = [prim.get("indices"), *(prim.get("attributes") or {}).values()]
+            for index in used:
+                if index is not None and not (isinstance(index, int)
+                                              and 0 <= index < len(accessors)):
+                    raise SceneError(f"{path}: mesh '{_name(mesh, m)}' names accessor "
+                                     f"{index!r}, but the file has {len(accessors)}; the file "
+                                     "is corrupt: re-export it")
+                if index is not None and "sparse" in accessors[index]:
+                    rewrite = True
+            mode = prim.get("mode", _TRIANGLES)
+            if mode == _TRIANGLE_FAN:
+                rewrite = True
+            elif mode not in _SURFACE_MODES:
+                label = _MODE_NAMES.get(mode, f"mode {mode!r}")
+                dropped[label] = dropped.get(label, 0) + 1
+        for label, count in dropped.items():
+            notes.append(f"mesh '{_name(mesh, m)}': {count} primitive(s) of {label} left out "
+                         "(no surface to bake)")
+        if any(isinstance(p, dict) and p.get("targets") for p in primitives):
+            notes.append(f"mesh '{_name(mesh, m)}' has morph targets: baked in its base "
+                         "shape, without their weights")
+    return (_rewritten_gltf(path) if rewrite else str(path)), notes
+
+
+def _name(entry, index: int) -> str:
+    name = entry.get("name") if isinstance(entry, dict) else None
+    return name if isinstance(name, str) and name else str(index)
+
+
+def _rewritten_gltf(path: Path):
+    """The glTF as GLB bytes with its sparse accessors applied and its triangle fans
+    made triangle lists, for trimesh to read."""
+    import io
+
+    import pygltflib
+
+    try:
+        gltf = pygltflib.GLTF2().load(str(path))
+        gltf.convert_buffers(pygltflib.BufferFormat.BINARYBLOB)
+        blob = bytearray(gltf.binary_blob() or b"")
+
+        def append(array: np.ndarray) -> int:
+            blob.extend(b"\0" * (-len(blob) % 4))
+            gltf.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob),
+                                                         byteLength=array.nbytes))
+            blob.extend(array.tobytes())
+            return len(gltf.bufferViews) - 1
+
+        for accessor in gltf.accessors:
+            if accessor.sparse is not None:
+                dense = _accessor_data(gltf, bytes(blob), accessor)
+                accessor.bufferView, accessor.byteOffset = append(dense), 0
+                accessor.sparse = None
+        for mesh in gltf.meshes:
+            for prim in mesh.primitives:
+                if prim.mode == _TRIANGLE_FAN:
+                    if prim.indices is None:
+                        order = np.arange(gltf.accessors[prim.attributes.POSITION].count)
+                    else:
+                        order = _accessor_data(gltf, bytes(blob),
+                                               gltf.accessors[prim.indices]).ravel()
+                    fan = np.column_stack([np.full(max(0, len(order) - 2), order[:1]),
+                                           order[1:-1], order[2:]]).astype("<u4").ravel()
+                    gltf.accessors.append(pygltflib.Accessor(
+                        bufferView=append(fan), componentType=5125, count=len(fan),
+                        type="SCALAR"))
+                    prim.indices, prim.mode = len(gltf.accessors) - 1, _TRIANGLES
+        gltf.buffers = [pygltflib.Buffer(byteLength=len(blob))]
+        gltf.set_binary_blob(bytes(blob))
+        return io.BytesIO(b"".join(gltf.save_to_bytes()))
+    except SceneError:
+        raise
+    except Exception as exc:  # pygltflib and numpy raise many types for corrupt files
+        raise SceneError(f"{path}: cannot read scene ({type(exc).__name__}: {exc})") from None
+
+
+def _accessor_data(gltf, blob: bytes, accessor) -> np.ndarray:
+    """(count, components) array of an accessor of a one-buffer glTF, sparse applied."""
+    dtype = np.dtype(_COMPONENT_DTYPE[accessor.componentType])
+    columns = _TYPE_COMPONENTS[accessor.type]
+    if accessor.bufferView is None:
+        data = np.zeros((accessor.count, columns), dtype)
+    else:
+        view = gltf.bufferViews[accessor.bufferView]
+        start = (view.byteOffset or 0) + (accessor.byteOffset or 0)
+        stride = view.byteStride or dtype.itemsize * columns
+        rows = np.lib.stride_tricks.as_strided(
+            np.frombuffer(blob, np.uint8, count=(accessor.count - 1) * stride
+                          + dtype.itemsize * columns, offset=start),
+            (accessor.count, dtype.itemsize * columns), (stride, 1))
+        data = np.ascontiguousarray(rows).view(dtype).reshape(accessor.count, columns).copy()
+    sparse = accessor.sparse
+    if sparse is not None and sparse.count:
+        where = sparse.indices
+        view = gltf.bufferViews[where.bufferView]
+        index = np.frombuffer(blob, np.dtype(_COMPONENT_DTYPE[where.componentType]),
+                              count=sparse.count,
+                              offset=(view.byteOffset or 0) + (where.byteOffset or 0))
+        view = gltf.bufferViews[sparse.values.bufferView]
+        values = np.frombuffer(blob, dtype, count=sparse.count * columns,
+                               offset=(view.byteOffset or 0) + (sparse.values.byteOffset or 0))
+        if index.max() >= accessor.count:
+            raise SceneError("a sparse accessor's index is past its count")
+        data[index.astype(np.int64)] = values.reshape(sparse.count, columns)
+    return data
+
+
+def _check_required_extensions(path: Path, document: dict) -> None:
     """Refuse a glTF whose ``extensionsRequired`` names one that changes geometry and
     that baker cannot decode: it would bake wrong, not fail."""
-    document = _gltf_json(path)
-    required = document.get("extensionsRequired") if isinstance(document, dict) else None
+    required = document.get("extensionsRequired")
     if not isinstance(required, list):
         return
     for name in required:

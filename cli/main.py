@@ -191,7 +191,10 @@ def _note_covered(report: dict, config: BakeConfig) -> None:
 
 
 def _warn(report: dict, config: BakeConfig) -> None:
-    """The warnings of one bake's report: a cache that failed, charts shrunk to fit."""
+    """The warnings and notes of one bake's report: a cache that failed, charts shrunk
+    to fit, what of the scene was read other than the file has it."""
+    for note in report["notes"]:
+        print(f"baker: note: {note}", file=sys.stderr)
     problem = report["atlas"]["cache_problem"]
     if problem:
         print(f"baker: warning: {problem}", file=sys.stderr)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from conftest import DATA
+from gltf_files import GltfBuilder
 
 BAKER = Path(sys.executable).with_name("baker")
 
@@ -117,7 +118,20 @@ def _requiring(tmp_path, extension, suffix):
     return path
 
 
+def _quad(tmp_path, faces=((0, 1, 2), (0, 2, 3)), ghost=False):
+    """A one-square GLB, with the triangle indices given, and a node naming no mesh."""
+    builder = GltfBuilder()
+    builder.mesh("quad", [[0, 0, 0], [1, 0, 0], [1, 0, -1], [0, 0, -1]], faces)
+    if ghost:
+        builder.node("ghost", 3)
+    return builder.write(tmp_path / "quad.glb")
+
+
 BAD_INPUT = [
+    (lambda t: ["bake", _quad(t, faces=((0, 1, 9), (0, 2, 3)))],
+     "quad.glb: mesh 'quad' has a triangle index 9 outside its 4 vertices; the file is corrupt"),
+    (lambda t: ["bake", _quad(t, ghost=True)],
+     "quad.glb: node 'ghost' names mesh 3, but the file has 1 meshes; the file is corrupt"),
     (lambda t: ["bake", _requiring(t, "KHR_draco_mesh_compression", ".glb")],
      "needs.glb: requires the glTF extension KHR_draco_mesh_compression (Draco-compressed "
      "meshes), which baker cannot read"),
@@ -200,6 +214,18 @@ def test_a_required_extension_that_changes_no_geometry_is_read(tmp_path):
     proc = run("bake", path, "-o", tmp_path / "out", "-q", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "out" / "needs.glb").is_file()
+
+
+def test_what_is_not_baked_as_the_file_has_it_is_noted(tmp_path):
+    builder = GltfBuilder()
+    builder.mesh("quad", [[0, 0, 0], [1, 0, 0], [1, 0, -1], [0, 0, -1]], ((0, 1, 2), (0, 2, 3)))
+    builder.mesh("wire", [[0, 0, 0], [1, 1, 1]], None, mode=1)
+    proc = run("bake", builder.write(tmp_path / "lines.glb"), "-o", tmp_path / "out",
+               "--set", "directions=4", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    note = "mesh 'wire': 1 primitive(s) of LINES left out (no surface to bake)"
+    assert f"baker: note: {note}" in proc.stderr.splitlines()
+    assert json.loads((tmp_path / "out" / "lines.bake.json").read_text())["notes"] == [note]
 
 
 def test_output_folder_that_is_not_writable(tmp_path):

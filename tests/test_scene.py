@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 from conftest import DATA
+from gltf_files import GltfBuilder
 
 from baker.errors import SceneError
 from baker.scene import load_scene
@@ -96,3 +97,69 @@ def test_a_mirrored_node_keeps_its_faces_outward(tmp_path):
     np.testing.assert_allclose(np.sort(baked["mirrored"].visibility),
                                np.sort(baked["plain"].visibility), atol=1e-9)
     assert baked["mirrored"].visibility.min() > 0.99
+
+
+QUAD = [[0, 0, 0], [1, 0, 0], [1, 0, -1], [0, 0, -1]]  # y-up file: the unit square, up
+
+
+def _quad_file(tmp_path, edit=None, name="quad.glb", faces=((0, 1, 2), (0, 2, 3)), **prim):
+    builder = GltfBuilder()
+    builder.mesh("quad", QUAD, faces, **prim)
+    if edit is not None:
+        edit(builder)
+    return builder.write(tmp_path / name)
+
+
+@pytest.mark.parametrize("suffix", [".glb", ".gltf"])
+def test_sparse_accessors_are_applied(tmp_path, suffix):
+    """trimesh ignores glTF sparse accessors: a corner moved 10 m up by one stayed down."""
+    def raise_corner(builder):
+        builder.document["accessors"][0]["sparse"] = {
+            "count": 1,
+            "indices": {"bufferView": builder.view(np.array([2], np.uint16)),
+                        "componentType": 5123},
+            "values": {"bufferView": builder.view(np.array([[1, 10, -1]], np.float32))}}
+    scene = load_scene(_quad_file(tmp_path, raise_corner, name=f"quad{suffix}"))
+    world = scene.instances[0].world_vertices()
+    np.testing.assert_allclose(world, [[0, 0, 0], [1, 0, 0], [1, 1, 10], [0, 1, 0]])
+
+
+def test_a_triangle_fan_is_read_as_triangles(tmp_path):
+    """trimesh drops TRIANGLE_FAN primitives: the file had nothing left to bake."""
+    for faces in (None, [0, 1, 2, 3]):  # without indices and with them
+        scene = load_scene(_quad_file(tmp_path, faces=faces, mode=6))
+        assert scene.instances[0].faces.tolist() == [[0, 1, 2], [0, 2, 3]]
+        assert scene.notes == []
+
+
+def test_lines_skins_and_morph_targets_are_noted(tmp_path):
+    def extras(builder):
+        builder.mesh("wire", QUAD, None, mode=3)  # LINE_STRIP: no surface
+        builder.document["nodes"][0]["skin"] = 0
+        builder.document["skins"] = [{"joints": [0]}]
+        builder.document["meshes"][0]["primitives"][0]["targets"] = [
+            {"POSITION": builder.accessor(np.zeros((4, 3), np.float32))}]
+    scene = load_scene(_quad_file(tmp_path, extras))
+    assert [inst.name for inst in scene.instances] == ["quad"]
+    assert scene.notes == [
+        "mesh 'quad' is skinned: baked in its rest pose, without the skeleton's pose",
+        "mesh 'quad' has morph targets: baked in its base shape, without their weights",
+        "mesh 'wire': 1 primitive(s) of LINE_STRIP left out (no surface to bake)"]
+
+
+@pytest.mark.parametrize("edit,message", [
+    (lambda b: b.node("ghost", 5), "node 'ghost' names mesh 5, but the file has 1 meshes"),
+    (lambda b: b.document["meshes"][0]["primitives"][0].update(indices=9),
+     "mesh 'quad' names accessor 9, but the file has 2"),
+])
+def test_references_to_nothing_are_refused(tmp_path, edit, message):
+    with pytest.raises(SceneError, match=f"quad.glb: {message}; the file is corrupt"):
+        load_scene(_quad_file(tmp_path, edit))
+
+
+@pytest.mark.parametrize("index", [7, 4_000_000_000])
+def test_triangle_indices_past_the_vertices_are_refused(tmp_path, index):
+    """They gave a traceback deep in the bake."""
+    with pytest.raises(SceneError, match=f"mesh 'quad' has a triangle index {index} outside "
+                                         "its 4 vertices; the file is corrupt"):
+        load_scene(_quad_file(tmp_path, faces=((0, 1, index), (0, 2, 3))))
