@@ -27,7 +27,7 @@ import numpy as np
 from .errors import UnwrapError
 
 # bump when the cached layout's meaning changes
-_CACHE_VERSION = "2"
+_CACHE_VERSION = "3"
 
 
 @dataclass
@@ -211,9 +211,15 @@ def _run_xatlas(arrays, texels_per_unit, max_page_size, padding):
     chart_base = 0
     for i in range(len(arrays)):
         vmapping, faces, uv = atlas.get_mesh(i)
-        page, chart = atlas.get_mesh_vertex_assignment(i)
-        chart = chart.astype(np.int64) + chart_base
-        chart_base = int(chart.max()) + 1 if len(chart) else chart_base
+        page, chart = (a.astype(np.int64) for a in atlas.get_mesh_vertex_assignment(i))
+        # xatlas leaves zero-area faces out of every chart (page and chart 2**32 - 1):
+        # page 0 and a chart of their own, which no texel lands on
+        free = page >= atlas.atlas_count
+        page[free] = 0
+        charts = int(chart[~free].max()) + 1 if (~free).any() else 0
+        chart[free] = charts
+        chart += chart_base
+        chart_base += charts + int(free.any())
         out["meshes"].append((vmapping.astype(np.int64), faces.astype(np.int64),
                               uv.astype(np.float64), page.astype(np.int64), chart))
     return out

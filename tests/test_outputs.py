@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pygltflib
 import pytest
+from conftest import DATA
 
 from baker import shapes
 from baker.atomic import atomic_path
@@ -133,6 +134,24 @@ def test_multi_page_glb_passes_the_validator(tmp_path):
     assert report["issues"]["numErrors"] == 0, report["issues"]["messages"]
     gltf = pygltflib.GLTF2().load(str(tmp_path / "demo.glb"))
     assert len(gltf.materials) == result.atlas.pages == len(list(tmp_path.glob("*.exr")))
+
+
+def test_zero_area_faces_never_name_a_missing_material(tmp_path):
+    """xatlas leaves zero-area faces out of every chart (page 2**32 - 1): the house's 7
+    such faces gave primitives with material 4294967295, which three.js's GLTFLoader
+    throws on, and every later bake called its own unwrap cache entry damaged."""
+    from baker.scene import load_scene
+
+    scene = load_scene(DATA / "village" / "house-5-3.glb")
+    config = config_from_dict({"horizon": {"directions": 4}})
+    first = bake(scene, config, out_dir=tmp_path, cache_dir=tmp_path / "cache")
+    assert first.report["texels"]["degenerate_faces"] > 0
+    report = _validate(tmp_path / "house-5-3.glb")
+    assert report["issues"]["numErrors"] == 0, report["issues"]["messages"]
+    gltf = pygltflib.GLTF2().load(str(tmp_path / "house-5-3.glb"))
+    assert {p.material for m in gltf.meshes for p in m.primitives} == {0}
+    again = bake(scene, config, cache_dir=tmp_path / "cache")
+    assert again.atlas.cached and again.atlas.cache_problem is None
 
 
 def test_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path):
