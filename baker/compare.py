@@ -19,7 +19,7 @@ from .errors import BakerError, ConfigError
 from .export import output_patterns
 from .images import encode_png, write_exr
 from .pipeline import BakeResult, bake, check_output_folder, read_scene
-from .publish import Publication, refuse_foreign_outputs
+from .publish import Publication, content_pattern, refuse_foreign_outputs
 
 
 def error_stats(difference: np.ndarray) -> dict:
@@ -147,11 +147,13 @@ def colour_map(difference: np.ndarray, mask: np.ndarray, limit: float) -> np.nda
 
 def comparison_patterns(stem: str) -> list[str]:
     """Regular expressions for the names :func:`write_comparison` can give."""
-    return [re.escape(stem) + r"\.diff\.\d+\.(?:exr|png)", re.escape(f"{stem}.compare.json")]
+    return [content_pattern(re.escape(stem) + r"\.diff\.\d+\.(?:exr|png)"),
+            re.escape(f"{stem}.compare.json")]
 
 
 def write_comparison(a: BakeResult, b: BakeResult, summary: dict, out_dir: str | Path) -> dict:
-    """Write ``<stem>.diff.<page>.exr`` and ``.png`` and ``<stem>.compare.json``; return names.
+    """Write ``<stem>.diff.<page>.<digest>.exr`` and ``.png`` and ``<stem>.compare.json``
+    (the switch); return names.
 
     The files are published together (:mod:`baker.publish`).
     """
@@ -161,15 +163,16 @@ def write_comparison(a: BakeResult, b: BakeResult, summary: dict, out_dir: str |
     # colour range: the 99th percentile of |b - a|, so a few outliers do not wash it out
     limit = max(float(np.percentile(errors, 99)) if len(errors) else 0.0, 1e-3)
     names = {"exr": [], "png": [], "report": f"{stem}.compare.json"}
-    with Publication(out_dir, f"{stem}.compare") as publication:
+    with Publication(out_dir, f"{stem}.compare", comparison_patterns(stem)) as publication:
+        # each part is written at once, so the closures see this page
         for page in range(len(pages)):
-            exr, png = f"{stem}.diff.{page}.exr", f"{stem}.diff.{page}.png"
-            write_exr(publication.path(exr), pages[page], "float",
-                      {"labels": " - ".join(summary["labels"][::-1]), "page": page})
-            publication.path(png).write_bytes(encode_png(
-                colour_map(pages[page, ..., 0], pages[page, ..., 3] > 0, limit)))
-            names["exr"].append(exr)
-            names["png"].append(png)
+            header = {"labels": " - ".join(summary["labels"][::-1]), "page": page}
+            png = encode_png(colour_map(pages[page, ..., 0], pages[page, ..., 3] > 0, limit))
+            names["exr"].append(publication.part(
+                f"{stem}.diff.{page}.exr", lambda path: write_exr(path, pages[page], "float",
+                                                                   header)))
+            names["png"].append(publication.part(f"{stem}.diff.{page}.png",
+                                                 lambda path: path.write_bytes(png)))
         summary = dict(summary, colour_limit=limit, files=names)
         publication.path(names["report"]).write_text(json.dumps(summary, indent=2) + "\n")
         publication.commit()

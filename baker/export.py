@@ -6,24 +6,25 @@ import json
 import re
 
 from . import __version__
-from .publish import Publication
-
-
-def output_names(stem: str, pages: int) -> dict[str, object]:
-    """File names a bake writes into its output folder."""
-    return {"exr": [f"{stem}.lightmap.{p}.exr" for p in range(pages)],
-            "glb": f"{stem}.glb", "report": f"{stem}.bake.json"}
+from .publish import Publication, content_pattern
 
 
 def output_patterns(stem: str) -> list[str]:
-    """Regular expressions for every name :func:`output_names` can give, any page count."""
-    names = output_names(stem, 1)
-    return [re.escape(names["glb"]), re.escape(names["report"]),
-            re.escape(names["exr"][0]).replace(r"\.0\.exr", r"\.\d+\.exr")]
+    """Regular expressions for every name a bake of ``stem`` writes: ``<stem>.glb``,
+    ``<stem>.bake.json`` and ``<stem>.lightmap.<page>.<digest>.exr``, any page count."""
+    s = re.escape(stem)
+    return [rf"{s}\.glb", rf"{s}\.bake\.json", content_pattern(rf"{s}\.lightmap\.\d+\.exr")]
+
+
+def publication_patterns(stem: str) -> list[str]:
+    """:func:`output_patterns` and the page names of earlier versions of baker
+    (``<stem>.lightmap.<page>.exr``, links into the store), which a commit removes."""
+    return [*output_patterns(stem), rf"{re.escape(stem)}\.lightmap\.\d+\.exr"]
 
 
 def write_outputs(result, publication: Publication) -> dict[str, object]:
-    """Write the EXR pages and the GLB of a bake into a publication; returns the file names.
+    """Write the EXR pages and the GLB of a bake into a publication; returns the file names
+    (``exr``: the pages' content-named files, ``glb``, ``report``).
 
     EXR: RGBA (RGB = visibility x sky colour, A = coverage), with the settings
     as ``baker:*`` header attributes.  GLB: the scene with the lightmap UVs
@@ -32,7 +33,7 @@ def write_outputs(result, publication: Publication) -> dict[str, object]:
     from .gltf import write_glb
     from .images import encode_png, write_exr
 
-    names = output_names(result.scene.name, result.atlas.pages)
+    stem = result.scene.name
     cfg = result.config
     header = {"version": __version__, "settings": json.dumps(cfg.to_dict(), sort_keys=True),
               "method": cfg.shading.method, "directions": cfg.horizon.directions,
@@ -41,12 +42,14 @@ def write_outputs(result, publication: Publication) -> dict[str, object]:
               "texels_per_unit": float(cfg.atlas.texels_per_unit)}
     if result.buffer is not None:
         header["cell_size"] = float(result.buffer.cell_size)
-    for page, name in enumerate(names["exr"]):
-        write_exr(publication.path(name), result.pages[page], cfg.output.exr_dtype,
-                  dict(header, page=page, pages=result.atlas.pages))
+    exr = []
+    for page in range(result.atlas.pages):  # each part is written at once: the closure sees page
+        exr.append(publication.part(f"{stem}.lightmap.{page}.exr", lambda path: write_exr(
+            path, result.pages[page], cfg.output.exr_dtype,
+            dict(header, page=page, pages=result.atlas.pages))))
     pngs = [encode_png(result.page_visibility[p]) for p in range(result.atlas.pages)]
-    write_glb(publication.path(names["glb"]), result.scene, result.atlas, pngs, names["exr"])
-    return names
+    write_glb(publication.path(f"{stem}.glb"), result.scene, result.atlas, pngs, exr)
+    return {"exr": exr, "glb": f"{stem}.glb", "report": f"{stem}.bake.json"}
 
 
 def write_report(publication: Publication, report: dict) -> None:

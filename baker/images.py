@@ -28,6 +28,9 @@ def write_exr(path: str | Path, rgba: np.ndarray, dtype: str = "half",
     spec = oiio.ImageSpec(width, height, channels, dtype)
     spec.channelnames = ("R", "G", "B", "A")[:channels]
     spec.attribute("compression", "zip")
+    # no DateTime (OpenImageIO adds the time of writing unless it is set empty): the same
+    # bake writes the same bytes, so an unchanged page keeps its content-named file
+    spec.attribute("DateTime", "")
     for key, value in (attributes or {}).items():
         spec.attribute(f"baker:{key}", value)
     _write(path, spec, np.ascontiguousarray(rgba, np.float32))

@@ -23,6 +23,7 @@ stages advance.
 from __future__ import annotations
 
 import contextlib
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,7 +35,7 @@ import numpy as np
 from . import stages
 from .config import BakeConfig, SceneOptions, config_from_dict
 from .errors import BakeCancelled, BakerError
-from .export import output_patterns, write_outputs, write_report
+from .export import output_patterns, publication_patterns, write_outputs, write_report
 from .heightbuffer import HeightBuffer
 from .publish import Publication, refuse_foreign_outputs
 from .raster import Texels
@@ -161,7 +162,7 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
         Defaults to ``BakeConfig()``; a nested mapping of sections (as in a
         YAML file) is validated into one.
     out_dir : path-like, optional
-        When given, the export stage writes ``<stem>.lightmap.<page>.exr``,
+        When given, the export stage writes ``<stem>.lightmap.<page>.<digest>.exr``,
         ``<stem>.glb`` and ``<stem>.bake.json`` there, all at once
         (:mod:`baker.publish`); names held by files baker did not write are
         refused before any work.
@@ -207,7 +208,7 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
     if out_dir is None:
         result.report = bake_report(result, work, runner.seconds)
         return result
-    with Publication(out_dir, scene.name) as publication:
+    with Publication(out_dir, scene.name, publication_patterns(scene.name)) as publication:
         files = runner.run("export", lambda advance: write_outputs(result, publication))
         result.report = bake_report(result, work, runner.seconds, files)
         write_report(publication, result.report)
@@ -227,7 +228,18 @@ def bake_file(path: str | Path | None, config: BakeConfig | None = None,
     scene = read_scene(path, config)
     if out_dir is not None:
         check_output_folder(out_dir)
+        # a file baker did not write is refused as such first (bake checks again)
+        refuse_foreign_outputs(out_dir, scene.name, output_patterns(scene.name))
+        refuse_own_input(path, Path(out_dir) / f"{scene.name}.glb")
     return bake(scene, config, out_dir=out_dir, **options)
+
+
+def refuse_own_input(path: str | Path | None, output: Path) -> None:
+    """Refuse an output that is the scene file being baked (a baked GLB re-baked into
+    its own folder would replace the input it is read from)."""
+    if path is not None and output.exists() and os.path.samefile(path, output):
+        raise BakerError(f"{output}: the output would replace the scene being baked; "
+                         "bake into another folder with -o")
 
 
 def read_scene(path: str | Path | None, config: BakeConfig) -> Scene:

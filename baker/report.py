@@ -18,7 +18,7 @@ def bake_report(result, work, seconds: dict[str, float], files: dict | None = No
     seconds : dict of str -> float
         Seconds per stage, in stage order.
     files : dict, optional
-        Names of the files written (:func:`baker.export.output_names`).
+        Names of the files written (:func:`baker.export.write_outputs`).
 
     Returns
     -------

@@ -15,6 +15,14 @@ from baker.scene import Scene
 DATA = Path(__file__).parent / "data"
 
 
+def page_file(folder: Path, stem: str = "demo", page: int = 0, kind: str = "lightmap",
+              suffix: str = "exr") -> Path:
+    """The one content-named page ``<stem>.<kind>.<page>.<digest>.<suffix>`` in ``folder``."""
+    found = sorted(Path(folder).glob(f"{stem}.{kind}.{page}.{'[0-9a-f]' * 12}.{suffix}"))
+    assert len(found) == 1, f"{folder}: {[p.name for p in Path(folder).iterdir()]}"
+    return found[0]
+
+
 def bake_instances(instances, **settings):
     """Bake in-memory mesh instances with ``--set``-style settings; no files written."""
     return bake(Scene(instances=list(instances), name="test"), config_from_overrides(settings))

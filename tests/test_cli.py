@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import DATA
+from conftest import DATA, page_file
 from gltf_files import GltfBuilder
 
 BAKER = Path(sys.executable).with_name("baker")
@@ -26,8 +26,10 @@ def test_demo_bake(tmp_path):
     proc = run("bake", "-o", tmp_path / "out", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     names = sorted(p.name for p in (tmp_path / "out").iterdir() if not p.name.startswith("."))
-    assert names == ["demo.bake.json", "demo.glb", "demo.lightmap.0.exr"]
-    assert all((tmp_path / "out" / n).is_file() for n in names)  # through baker.publish links
+    assert names[:2] == ["demo.bake.json", "demo.glb"] and len(names) == 3
+    assert re.fullmatch(r"demo\.lightmap\.0\.[0-9a-f]{12}\.exr", names[2])
+    for name in names:  # regular files (baker.publish): pipelines copy and commit them
+        assert (tmp_path / "out" / name).is_file() and not (tmp_path / "out" / name).is_symlink()
     for stage in ("unwrap", "rasterise", "height buffer", "covered", "search", "dilate", "export"):
         assert stage in proc.stderr
     assert "wrote" in proc.stdout
@@ -43,7 +45,7 @@ def test_a_cache_folder_that_is_a_file_is_a_warning(tmp_path):
     assert proc.returncode == 0, proc.stderr
     warning = [line for line in proc.stderr.splitlines() if "warning" in line]
     assert len(warning) == 1 and "cannot write the unwrap cache" in warning[0], proc.stderr
-    assert (tmp_path / "out" / "demo.lightmap.0.exr").is_file()
+    assert page_file(tmp_path / "out").is_file()
 
 
 def test_delft_bake_with_config_and_overrides(tmp_path):
@@ -297,9 +299,9 @@ def _box_glb(path):
 @pytest.mark.parametrize("command,blocker", [
     ("bake", "city.glb"),  # the input itself: `baker bake d/city.glb -o d`
     ("bake", "city.bake.json"),
-    ("bake", "city.lightmap.3.exr"),
+    ("bake", "city.lightmap.3.0123456789ab.exr"),
     ("compare", "city.compare.json"),
-    ("compare", "city.diff.0.png"),
+    ("compare", "city.diff.0.0123456789ab.png"),
 ])
 def test_outputs_never_replace_files_baker_did_not_write(tmp_path, command, blocker):
     folder = tmp_path / "d"
@@ -322,10 +324,27 @@ def test_outputs_never_replace_files_baker_did_not_write(tmp_path, command, bloc
 
 def test_a_bake_replaces_its_own_earlier_result(tmp_path):
     scene = _box_glb(tmp_path / "city.glb")
-    for _ in range(2):
-        proc = run("bake", scene, "-o", tmp_path / "out", cwd=tmp_path)
+    for directions in (4, 5):
+        proc = run("bake", scene, "-o", tmp_path / "out", "--set", f"directions={directions}",
+                   cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr
-    assert (tmp_path / "out" / "city.glb").is_symlink()
+    out = tmp_path / "out"
+    assert (out / "city.glb").is_file() and not (out / "city.glb").is_symlink()
+    assert json.loads((out / "city.bake.json").read_text())["settings"]["horizon"][
+        "directions"] == 5
+    assert page_file(out, "city").is_file()  # the first bake's page is gone
+
+
+def test_a_baked_scene_rebaked_into_its_own_folder_is_refused(tmp_path):
+    """baker wrote out/city.glb, so it may replace it, but not while reading it."""
+    out = tmp_path / "out"
+    assert run("bake", _box_glb(tmp_path / "city.glb"), "-o", out, cwd=tmp_path).returncode == 0
+    before = (out / "city.glb").read_bytes()
+    proc = run("bake", out / "city.glb", "-o", out, cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == (f"baker: error: {out / 'city.glb'}: the output would replace "
+                                   "the scene being baked; bake into another folder with -o")
+    assert (out / "city.glb").read_bytes() == before
 
 
 def test_numbers_in_exponent_form_are_numbers(tmp_path):

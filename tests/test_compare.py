@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import DATA, village_scene
+from conftest import DATA, page_file, village_scene
 from test_cli import run
 
 from baker import shapes
@@ -89,11 +89,11 @@ def test_compare_command_on_the_demo(tmp_path):
     assert summary["methods"] == ["horizon", "embree"]
     assert summary["errors"]["height_field"]["texels"] > 10000
     assert summary["errors"]["height_field"]["mean_abs"] < 0.05
-    pixels, attrs = read_exr(out / "demo.diff.0.exr")
+    pixels, attrs = read_exr(page_file(out, kind="diff"))
     a = json.loads((out / "horizon" / "demo.bake.json").read_text())
     assert (pixels[..., 3] > 0).sum() == summary["errors"]["overall"]["texels"]
-    assert a["method"] == "horizon" and (out / "embree" / "demo.lightmap.0.exr").is_file()
-    assert (out / "demo.diff.0.png").read_bytes()[:4] == b"\x89PNG"
+    assert a["method"] == "horizon" and page_file(out / "embree").is_file()
+    assert page_file(out, kind="diff", suffix="png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_compare_two_configs_and_refuse_different_texels(tmp_path):

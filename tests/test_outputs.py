@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pygltflib
 import pytest
-from conftest import DATA
+from conftest import DATA, page_file
 
 from baker import shapes
 from baker.atomic import atomic_path
@@ -38,7 +38,7 @@ def _validate(path: Path) -> dict:
 
 def test_exr_round_trip(demo_bake):
     result, out = demo_bake
-    pixels, attributes = read_exr(out / "demo.lightmap.0.exr")
+    pixels, attributes = read_exr(page_file(out))
     np.testing.assert_array_equal(pixels, result.pages[0])  # float EXR is lossless
     t = result.texels
     np.testing.assert_array_equal(pixels[t.y, t.x, 3], 1.0)
@@ -49,7 +49,7 @@ def test_exr_round_trip(demo_bake):
 
 def test_half_exr_keeps_half_precision(tmp_path):
     result = bake(shapes.demo_scene(), out_dir=tmp_path)
-    pixels, _ = read_exr(tmp_path / "demo.lightmap.0.exr")
+    pixels, _ = read_exr(page_file(tmp_path))
     np.testing.assert_allclose(pixels, result.pages[0], rtol=1e-3, atol=1e-4)
 
 
@@ -60,7 +60,7 @@ def test_report_lists_stages_and_counts(demo_bake):
                                        "search", "dilate", "export"]
     assert report["texels"]["baked"] == len(result.texels)
     assert report["texels"]["covered"] == int(result.covered.sum()) > 0
-    assert report["files"]["exr"] == ["demo.lightmap.0.exr"]
+    assert report["files"]["exr"] == [page_file(out).name]
     assert set(report["meshes"]) == {"ground", "L_building"}
     assert 0 < report["visibility"]["mean"] < 1
     assert report["atlas"]["texels_per_unit_achieved"] == pytest.approx(2.0, rel=0.1)
@@ -75,7 +75,7 @@ def test_glb_carries_lightmap_uvs_and_occlusion_texture(demo_bake):
             assert prim.attributes.TEXCOORD_1 is not None
             material = gltf.materials[prim.material]
             assert material.occlusionTexture.texCoord == 1
-            assert material.extras["lightmap_exr"] == "demo.lightmap.0.exr"
+            assert material.extras["lightmap_exr"] == page_file(out).name
     image = gltf.images[gltf.textures[0].source]
     assert image.mimeType == "image/png"
 
@@ -93,7 +93,7 @@ def test_texcoord1_addresses_the_texel_baked_for_that_point(demo_bake):
     """Sample the EXR at TEXCOORD_1 of face centroids: the texel there was baked at that point."""
     result, out = demo_bake
     gltf = pygltflib.GLTF2().load(str(out / "demo.glb"))
-    pixels, _ = read_exr(out / "demo.lightmap.0.exr")
+    pixels, _ = read_exr(page_file(out))
     height, width = pixels.shape[:2]
     t = result.texels
     index = np.full((height, width), -1)

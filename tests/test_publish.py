@@ -18,63 +18,116 @@ from baker.images import read_exr
 from baker.publish import STALE_SECONDS, STORE, Publication
 
 
-def _publish(out, files):
-    with Publication(out, "scene") as pub:
-        for name, text in files.items():
-            pub.path(name).write_text(text)
+#: the names of the results published here; ``page.<n>.txt`` as earlier versions named pages
+PATTERNS = [r"part\.[0-9a-f]{12}\.txt", r"page\.\d\.[0-9a-f]{12}\.txt", r"switch\.txt",
+            r"follower\.txt", r"page\.\d\.txt"]
+
+
+def _publish(out, parts, switch="switch", follower=None):
+    """Publish parts {name: text} and a switch naming them; returns the parts' names."""
+    with Publication(out, "scene", PATTERNS) as pub:
+        names = [pub.part(name, lambda path: path.write_text(text))
+                 for name, text in parts.items()]
+        pub.path("switch.txt").write_text(" ".join([switch, *names]))
+        if follower is not None:
+            pub.path("follower.txt").write_text(follower)
         pub.commit()
+    return names
 
 
 def _visible(out):
-    return {p.name: p.read_text() for p in out.iterdir()
-            if not p.name.startswith(".") and p.exists()}
+    return {p.name: p.read_text() for p in out.iterdir() if not p.name.startswith(".")}
 
 
-def test_commit_switches_all_files_at_once(tmp_path):
-    _publish(tmp_path, {"a.txt": "1", "b.txt": "1", "c.txt": "1"})
-    assert _visible(tmp_path) == {"a.txt": "1", "b.txt": "1", "c.txt": "1"}
-    _publish(tmp_path, {"a.txt": "2", "b.txt": "2"})  # one file fewer this time
-    assert _visible(tmp_path) == {"a.txt": "2", "b.txt": "2"}
-    assert not (tmp_path / "c.txt").is_symlink()  # the stale link is gone
+def test_a_result_is_regular_files_named_by_its_switch(tmp_path):
+    first = _publish(tmp_path, {"part.txt": "1", "page.0.txt": "1"}, follower="1")
+    assert [n.split(".")[0] for n in first] == ["part", "page"]  # content-named
+    assert _visible(tmp_path) == {first[0]: "1", first[1]: "1", "follower.txt": "1",
+                                  "switch.txt": " ".join(["switch", *first])}
+    for path in tmp_path.iterdir():
+        assert path.name == STORE or (path.is_file() and not path.is_symlink())
+    second = _publish(tmp_path, {"part.txt": "2"}, follower="2")  # one part fewer
+    assert _visible(tmp_path) == {second[0]: "2", "follower.txt": "2",
+                                  "switch.txt": " ".join(["switch", *second])}
     generations = [p for p in (tmp_path / STORE / "scene").iterdir() if not p.is_symlink()]
-    assert len(generations) == 1  # the old generation is gone too
+    assert len(generations) == 1  # the replaced generation is gone too
+
+
+def test_the_same_result_again_keeps_its_names(tmp_path):
+    first = _publish(tmp_path, {"part.txt": "same"})
+    assert _publish(tmp_path, {"part.txt": "same"}) == first
+    assert (tmp_path / first[0]).stat().st_nlink == 2  # the new generation's file
+
+
+def test_without_hard_links_the_files_are_copies(tmp_path, monkeypatch):
+    def no_links(source, target):
+        raise OSError(1, "Operation not permitted")
+    monkeypatch.setattr(os, "link", no_links)
+    first = _publish(tmp_path, {"part.txt": "1"})
+    assert (tmp_path / first[0]).stat().st_nlink == 1
+    second = _publish(tmp_path, {"part.txt": "2"})  # owned by content: replaced
+    assert _visible(tmp_path) == {second[0]: "2", "switch.txt": " ".join(["switch", *second])}
 
 
 def test_a_failure_before_commit_keeps_the_previous_result(tmp_path):
-    _publish(tmp_path, {"a.txt": "good"})
+    names = _publish(tmp_path, {"part.txt": "good"})
+    before = _visible(tmp_path)
     with pytest.raises(RuntimeError):
-        with Publication(tmp_path, "scene") as pub:
-            pub.path("a.txt").write_text("half")
-            pub.path("new.txt").write_text("half")
+        with Publication(tmp_path, "scene", PATTERNS) as pub:
+            pub.part("part.txt", lambda path: path.write_text("half"))
+            pub.path("switch.txt").write_text("half")
             raise RuntimeError("disk full")
-    assert _visible(tmp_path) == {"a.txt": "good"}
+    assert _visible(tmp_path) == before and names[0] in before
     assert len(list((tmp_path / STORE / "scene").iterdir())) == 2  # current + generation
 
 
 def test_a_killed_generation_is_cleaned_by_a_later_bake(tmp_path):
-    _publish(tmp_path, {"a.txt": "1"})
-    orphan = tmp_path / STORE / "scene" / "g-orphan"
-    busy = tmp_path / STORE / "scene" / "g-busy"  # another bake, still exporting
+    _publish(tmp_path, {"part.txt": "1"})
+    store = tmp_path / STORE / "scene"
+    orphan, busy = store / "g-orphan", store / "g-busy"  # busy: another bake, exporting
     for folder in (orphan, busy):
         folder.mkdir()
-        (folder / "a.txt").write_text("partial")
+        (folder / "part.0123456789ab.txt").write_text(folder.name)
+    os.link(orphan / "part.0123456789ab.txt", tmp_path / "part.0123456789ab.txt")
+    temporary = tmp_path / ".switch.txt.0badf00d.tmp"  # killed between link and rename
+    temporary.write_text("1")
     stale = time.time() - STALE_SECONDS - 1
-    os.utime(orphan, (stale, stale))
-    _publish(tmp_path, {"a.txt": "2"})
-    assert not orphan.exists() and busy.exists() and _visible(tmp_path) == {"a.txt": "2"}
+    for path in (orphan, temporary):
+        os.utime(path, (stale, stale))
+    names = _publish(tmp_path, {"part.txt": "2"})
+    assert not orphan.exists() and busy.exists() and not temporary.exists()
+    assert _visible(tmp_path) == {names[0]: "2", "switch.txt": " ".join(["switch", *names])}
 
 
-def _check_complete(out: Path) -> int:
-    """The folder holds one complete demo result; returns its direction count."""
-    report = json.loads((out / "demo.bake.json").read_text())
+def test_outputs_of_earlier_versions_links_are_replaced(tmp_path):
+    """baker published links into .baker/<key>/current before; they are baker's."""
+    generation = tmp_path / STORE / "scene" / "g-old"
+    generation.mkdir(parents=True)
+    for name in ("switch.txt", "page.0.txt"):
+        (generation / name).write_text("old")
+        (tmp_path / name).symlink_to(os.path.join(STORE, "scene", "current", name))
+    (tmp_path / STORE / "scene" / "current").symlink_to("g-old")
+    names = _publish(tmp_path, {"part.txt": "new"})
+    assert _visible(tmp_path) == {names[0]: "new", "switch.txt": " ".join(["switch", *names])}
+    assert not any(p.is_symlink() for p in tmp_path.iterdir())
+
+
+def _check_complete(out: Path, stem: str = "demo") -> int:
+    """The folder holds one complete result of ``stem``, in regular files; returns its
+    direction count."""
+    report = json.loads((out / f"{stem}.bake.json").read_text())
     directions = report["settings"]["horizon"]["directions"]
-    for name in report["files"]["exr"]:
+    gltf = pygltflib.GLTF2().load(str(out / f"{stem}.glb"))
+    pages = [m.extras["lightmap_exr"] for m in gltf.materials]
+    for name in pages:
         _, attributes = read_exr(out / name)
         assert attributes["directions"] == directions  # the same generation as the report
-    gltf = pygltflib.GLTF2().load(str(out / report["files"]["glb"]))
-    assert [m.extras["lightmap_exr"] for m in gltf.materials] == report["files"]["exr"]
+    # the report follows the switch (the GLB) by one rename: a kill between the two
+    # would leave the previous report, naming pages that are still there
+    assert pages == report["files"]["exr"]
     visible = {p.name for p in out.iterdir() if not p.name.startswith(".")}
-    assert visible == {*report["files"]["exr"], report["files"]["glb"], "demo.bake.json"}
+    assert visible == {*pages, f"{stem}.glb", f"{stem}.bake.json"}
+    assert all(p.is_file() and not p.is_symlink() for p in out.iterdir() if p.name in visible)
     return directions
 
 
@@ -132,11 +185,11 @@ def test_commit_refuses_a_file_that_appeared_under_an_output_name(tmp_path):
     from baker.errors import BakerError
 
     with pytest.raises(BakerError, match="a file baker did not write"):
-        with Publication(tmp_path, "scene") as pub:
-            pub.path("a.txt").write_text("new")
-            (tmp_path / "a.txt").write_text("the user's")
+        with Publication(tmp_path, "scene", PATTERNS) as pub:
+            pub.path("switch.txt").write_text("new")
+            (tmp_path / "switch.txt").write_text("the user's")
             pub.commit()
-    assert (tmp_path / "a.txt").read_text() == "the user's"
+    assert (tmp_path / "switch.txt").read_text() == "the user's"
     assert list((tmp_path / STORE / "scene").iterdir()) == []  # the generation is gone
 
 
