@@ -49,6 +49,8 @@ from .errors import BakerError
 STORE = ".baker"
 #: an unpublished generation older than this was left by a killed bake (exports take seconds)
 STALE_SECONDS = 600
+#: a commit's temporary lives for one rename: one older than this was left by a kill
+TEMPORARY_STALE_SECONDS = 60
 #: hex digits of a part's content digest in its name
 DIGEST_DIGITS = 12
 
@@ -159,7 +161,7 @@ class Publication:
         for temporary in self.out.glob(".*.tmp"):
             name = temporary.name[1:-13]
             if (match.fullmatch(name) or name in names) and \
-                    now - temporary.lstat().st_mtime > STALE_SECONDS:
+                    now - temporary.lstat().st_mtime > TEMPORARY_STALE_SECONDS:
                 temporary.unlink()
 
 

@@ -131,27 +131,38 @@ def _check_complete(out: Path, stem: str = "demo") -> int:
     return directions
 
 
-def test_killing_a_bake_at_random_moments_never_leaves_a_mix(tmp_path):
-    out = tmp_path / "out"
-    env = dict(os.environ, BAKER_CACHE_DIR=str(tmp_path / "cache"))
-    cmd = [str(BAKER), "bake", "-o", str(out), "-q"]
+@pytest.mark.parametrize("kills,settings", [
+    (10, []),
+    # the acceptance run: 200 kills of bakes of 4 pages or more
+    pytest.param(200, ["--set", "max_page_size=64"], marks=pytest.mark.slow),
+])
+def test_killing_a_bake_at_random_moments_never_leaves_a_mix(tmp_path, kills, settings):
+    out, temp = tmp_path / "out", tmp_path / "tmp"
+    temp.mkdir()
+    env = dict(os.environ, BAKER_CACHE_DIR=str(tmp_path / "cache"), TMPDIR=str(temp))
+    cmd = [str(BAKER), "bake", "-o", str(out), "-q", *settings]
     start = time.perf_counter()
     subprocess.run([*cmd, "--set", "directions=4"], check=True, env=env)
     duration = time.perf_counter() - start
     assert _check_complete(out) == 4
     # moments spread from early in the bake to past its end, in a shuffled order
-    delays = [d * duration for d in (0.2 + 1.4 * (k + random.Random(k).random()) / 10
-                                     for k in range(10))]
+    delays = [d * duration for d in (0.2 + 1.4 * (k + random.Random(k).random()) / kills
+                                     for k in range(kills))]
     random.Random(7).shuffle(delays)
     seen = set()
     for attempt, delay in enumerate(delays):
-        directions = 8 if attempt % 2 == 0 else 12
-        proc = subprocess.Popen([*cmd, "--set", f"directions={directions}"], env=env)
+        # every other bake unwraps afresh, so some kills land on the xatlas child's parent
+        directions, fresh = (8, []) if attempt % 2 == 0 else (12, ["--no-cache"])
+        proc = subprocess.Popen([*cmd, *fresh, "--set", f"directions={directions}"], env=env)
         time.sleep(delay)
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         seen.add(_check_complete(out))
     assert len(seen) >= 2  # the kills landed both before and after some commits
+    deadline = time.perf_counter() + 5
+    while _unwrap_children(temp):  # no process outlives its bake
+        assert time.perf_counter() < deadline, "an unwrap child outlived its bake"
+        time.sleep(0.05)
 
 
 @pytest.mark.parametrize("sent_signal,code,line", [
