@@ -177,6 +177,11 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
             continue
         vertices = np.asarray(mesh.vertices, dtype=np.float64)
         faces = np.asarray(faces, dtype=np.int64)
+        if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 \
+                or faces.shape[1] != 3:
+            raise SceneError(f"{path}: mesh '{geometry_name}' has vertices or triangles that "
+                             "are not triples (a line with too few numbers); the file is "
+                             "corrupt: re-export it")
         if faces.min() < 0 or faces.max() >= len(vertices):
             raise SceneError(f"{path}: mesh '{geometry_name}' has a triangle index "
                              f"{int(faces.max() if faces.max() >= len(vertices) else faces.min())}"
@@ -250,27 +255,25 @@ def _read_gltf_document(path: Path):
     if not isinstance(document, dict):
         return str(path), []  # trimesh reports the file as it finds it
     _check_required_extensions(path, document)
-    meshes = document.get("meshes") or []
-    accessors = document.get("accessors") or []
+    meshes, accessors = _entries(document, "meshes"), _entries(document, "accessors")
     notes, rewrite = [], False
-    for n, node in enumerate(document.get("nodes") or []):
-        mesh = node.get("mesh") if isinstance(node, dict) else None
-        if mesh is not None and not (isinstance(mesh, int) and 0 <= mesh < len(meshes)):
-            raise SceneError(f"{path}: node '{node.get('name', n)}' names mesh {mesh!r}, but "
-                             f"the file has {len(meshes)} meshes; the file is corrupt: "
-                             "re-export it")
-        if isinstance(node, dict) and "skin" in node and mesh is not None:
+    for n, node in enumerate(_entries(document, "nodes")):
+        mesh = node.get("mesh")
+        if mesh is not None and not (type(mesh) is int and 0 <= mesh < len(meshes)):
+            raise SceneError(f"{path}: node '{_name(node, n)}' names mesh {mesh!r}, but the "
+                             f"file has {len(meshes)} meshes; the file is corrupt: re-export it")
+        if "skin" in node and mesh is not None:
             notes.append(f"mesh '{_name(meshes[mesh], mesh)}' is skinned: baked in its rest "
                          "pose, without the skeleton's pose")
     for m, mesh in enumerate(meshes):
-        primitives = mesh.get("primitives") or [] if isinstance(mesh, dict) else []
+        primitives = _entries(mesh, "primitives")
         dropped = {}
         for prim in primitives:
-            if not isinstance(prim, dict):
-                continue
-            used = [prim.get("indices"), *(prim.get("attributes") or {}).values()]
+            attributes = prim.get("attributes")
+            used = [prim.get("indices"),
+                    *(attributes.values() if isinstance(attributes, dict) else ())]
             for index in used:
-                if index is not None and not (isinstance(index, int)
+                if index is not None and not (type(index) is int
                                               and 0 <= index < len(accessors)):
                     raise SceneError(f"{path}: mesh '{_name(mesh, m)}' names accessor "
                                      f"{index!r}, but the file has {len(accessors)}; the file "
@@ -278,22 +281,30 @@ def _read_gltf_document(path: Path):
                 if index is not None and "sparse" in accessors[index]:
                     rewrite = True
             mode = prim.get("mode", _TRIANGLES)
-            if mode == _TRIANGLE_FAN:
+            if type(mode) is int and mode == _TRIANGLE_FAN:
                 rewrite = True
-            elif mode not in _SURFACE_MODES:
-                label = _MODE_NAMES.get(mode, f"mode {mode!r}")
+            elif not (type(mode) is int and mode in _SURFACE_MODES):
+                label = _MODE_NAMES.get(mode, f"mode {mode!r}") if type(mode) is int \
+                    else f"mode {mode!r}"
                 dropped[label] = dropped.get(label, 0) + 1
         for label, count in dropped.items():
             notes.append(f"mesh '{_name(mesh, m)}': {count} primitive(s) of {label} left out "
                          "(no surface to bake)")
-        if any(isinstance(p, dict) and p.get("targets") for p in primitives):
+        if any(p.get("targets") for p in primitives):
             notes.append(f"mesh '{_name(mesh, m)}' has morph targets: baked in its base "
                          "shape, without their weights")
     return (_rewritten_gltf(path) if rewrite else str(path)), notes
 
 
-def _name(entry, index: int) -> str:
-    name = entry.get("name") if isinstance(entry, dict) else None
+def _entries(owner: dict, key: str) -> list[dict]:
+    """The objects of a glTF array (a malformed file may hold anything: other values
+    count as empty objects, trimesh reports what it cannot read)."""
+    value = owner.get(key)
+    return [e if isinstance(e, dict) else {} for e in value] if isinstance(value, list) else []
+
+
+def _name(entry: dict, index: int) -> str:
+    name = entry.get("name")
     return name if isinstance(name, str) and name else str(index)
 
 

@@ -60,19 +60,27 @@ class GltfBuilder:
         self.document["scenes"][0]["nodes"].append(index)
         return index
 
+    def finish(self, suffix: str) -> None:
+        """Complete the document for a ``.gltf`` (data URI) or ``.glb`` file: after
+        this, :meth:`write` writes the document as it is (edits to it included)."""
+        self.data.extend(b"\0" * (-len(self.data) % 4))
+        self.document["buffers"][0]["byteLength"] = len(self.data)
+        if suffix == ".gltf":
+            self.document["buffers"][0]["uri"] = ("data:application/octet-stream;base64,"
+                                                  + base64.b64encode(self.data).decode())
+        self.finished = suffix
+
     def write(self, path: Path) -> Path:
-        """Write the document as .gltf (data URI) or .glb, by ``path``'s suffix."""
-        document = json.loads(json.dumps(self.document))
-        data = bytes(self.data) + b"\0" * (-len(self.data) % 4)
-        document["buffers"][0]["byteLength"] = len(data)
+        """Write the document as .gltf or .glb, by ``path``'s suffix."""
+        if getattr(self, "finished", None) != path.suffix:
+            self.finish(path.suffix)
+        text = json.dumps(self.document)
         if path.suffix == ".gltf":
-            document["buffers"][0]["uri"] = ("data:application/octet-stream;base64,"
-                                             + base64.b64encode(data).decode())
-            path.write_text(json.dumps(document))
+            path.write_text(text)
             return path
-        text = json.dumps(document).encode()
+        text = text.encode()
         text += b" " * (-len(text) % 4)
         body = (struct.pack("<II", len(text), 0x4E4F534A) + text
-                + struct.pack("<II", len(data), 0x004E4942) + data)
+                + struct.pack("<II", len(self.data), 0x004E4942) + bytes(self.data))
         path.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
         return path

@@ -26,7 +26,7 @@ from baker_cli.main import load_config
 
 #: every generated case runs in a fresh file; hypothesis's default deadline is too
 #: tight for trimesh's first import, and the function-scoped tmp_path is reused on purpose
-HOSTILE = settings(max_examples=60, deadline=None,
+HOSTILE = settings(max_examples=100, deadline=None,
                    suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 #: JSON values of every kind a hostile file can hold where a glTF field is
@@ -71,6 +71,8 @@ def _check_read(path) -> None:
 @given(data=st.data(), binary=st.booleans())
 def test_a_gltf_with_any_one_field_replaced(tmp_path, data, binary):
     builder = _quad_builder()
+    suffix = ".glb" if binary else ".gltf"
+    builder.finish(suffix)
     paths = [p for p in _paths(builder.document) if p]
     where = data.draw(st.sampled_from(paths), label="field")
     value = data.draw(json_values, label="value")
@@ -80,7 +82,7 @@ def test_a_gltf_with_any_one_field_replaced(tmp_path, data, binary):
         target = target[key]
     target[where[-1]] = value
     builder.document = document
-    _check_read(builder.write(tmp_path / ("case.glb" if binary else "case.gltf")))
+    _check_read(builder.write(tmp_path / f"case{suffix}"))
 
 
 @HOSTILE
@@ -91,6 +93,7 @@ def test_a_gltf_with_any_one_field_replaced(tmp_path, data, binary):
 def test_accessors_with_any_layout(tmp_path, count, offset, component, kind, stride, which):
     """Positions (accessor 0) or indices (1) that point anywhere in or past the buffer."""
     builder = _quad_builder()
+    builder.finish(".glb")
     accessor = builder.document["accessors"][which]
     accessor.update(count=count, byteOffset=offset, componentType=component, type=kind)
     if stride is not None:
