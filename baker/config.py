@@ -242,7 +242,10 @@ def _finite(value) -> bool:
 
 
 def _short(value: Any) -> str:
-    """repr of a value, cut to one short line (a value may be huge)."""
+    """A value as YAML spells it (true, null) or its repr, cut to one short line (a
+    value may be huge)."""
+    if value is None or isinstance(value, bool):
+        return {None: "null", True: "true", False: "false"}[value]
     try:
         text = repr(value)
     except ValueError:  # an integer of thousands of digits
@@ -263,8 +266,14 @@ def config_from_dict(data: Mapping[str, Any] | None, source: str = "config") -> 
     sections = {}
     for name, body in data.items():
         if name not in SECTIONS:
+            # a misspelt key at the top level is suggested with its section
+            spelled = {**{f"{KEY_SECTION[k]}.{k}": k for k in KEY_SECTION},
+                       **{section: section for section in SECTIONS}}
+            close = difflib.get_close_matches(str(name), list(spelled.values()), n=1)
             hint = (f" ('{name}' belongs in section '{KEY_SECTION[name]}')"
-                    if name in KEY_SECTION else _suggest(str(name), SECTIONS))
+                    if name in KEY_SECTION else
+                    f" (did you mean '{next(k for k, v in spelled.items() if v == close[0])}'?)"
+                    if close else "")
             raise ConfigError(f"{source}: unknown section '{name}'{hint}; "
                               f"sections are {', '.join(SECTIONS)}")
         cls = SECTIONS[name]

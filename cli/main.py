@@ -132,6 +132,9 @@ def load_config(path: str | None, overrides: list[str], flag: str = "--set") -> 
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise ConfigError(f"{flag} {item!r}: expected KEY=VALUE, e.g. {flag} directions=64")
+        if not value.strip():
+            raise ConfigError(f"{flag} {item}: no value; give one ({flag} {key.strip()}=null "
+                              "for the default)")
         parsed[key.strip()] = _parse_yaml(value, f"{flag} {key.strip()}")
     source = path or "config"
     if parsed:

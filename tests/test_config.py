@@ -38,7 +38,7 @@ def test_sections_and_bare_or_dotted_overrides():
     ({"scene": {"scale": "big"}}, "scene.scale = 'big' is invalid"),
     ({"sky": {"sky_color": [1, 1]}}, "three finite non-negative numbers"),
     ({"output": {"exr_dtype": "uint8"}}, "one of half, float"),
-    ({"horizon": {"cell_size": True}}, "horizon.cell_size = True is invalid"),
+    ({"horizon": {"cell_size": True}}, "horizon.cell_size = true is invalid"),
     ([1, 2], "the top level must be a mapping"),
 ])
 def test_bad_values_name_the_key_and_what_is_accepted(data, message):
