@@ -37,7 +37,7 @@ from .config import BakeConfig, SceneOptions, config_from_dict
 from .errors import BakeCancelled, BakerError
 from .export import output_patterns, publication_patterns, write_outputs, write_report
 from .heightbuffer import HeightBuffer
-from .publish import Publication, refuse_foreign_outputs
+from .publish import Publication, check_key, refuse_foreign_outputs
 from .raster import Texels
 from .report import bake_report
 from .scene import Scene
@@ -228,6 +228,7 @@ def bake_file(path: str | Path | None, config: BakeConfig | None = None,
     scene = read_scene(path, config)
     if out_dir is not None:
         check_output_folder(out_dir)
+        check_key(scene.name, path)
         # a file baker did not write is refused as such first (bake checks again)
         refuse_foreign_outputs(out_dir, scene.name, output_patterns(scene.name))
         refuse_own_input(path, Path(out_dir) / f"{scene.name}.glb")

@@ -84,6 +84,7 @@ class Publication:
     """
 
     def __init__(self, out_dir: str | Path, key: str, patterns: list[str]):
+        check_key(key)
         self.out = Path(out_dir)
         self.key = key
         self.patterns = patterns
@@ -165,6 +166,17 @@ class Publication:
                 temporary.unlink()
 
 
+def check_key(key: str, source: str | Path | None = None) -> None:
+    """Refuse a result key that is not a plain visible name: its files would be hidden,
+    and its store (``.baker/<key>``) would be the store of every key (a scene file
+    named ``..glb`` has the stem ``.``).  The error names ``source`` (the scene file)
+    when given."""
+    if not key or key.startswith(".") or "/" in key or "\\" in key:
+        raise BakerError(f"{source or repr(key)}: outputs named after it would be hidden "
+                         f"files ('{key}.glb'); rename the scene file so that its name does "
+                         "not start with '.'")
+
+
 def refuse_foreign_outputs(out_dir: str | Path, key: str, patterns: list[str]) -> None:
     """Refuse to publish over a file baker did not write.
 
@@ -183,8 +195,10 @@ def refuse_foreign_outputs(out_dir: str | Path, key: str, patterns: list[str]) -
     BakerError
         Naming the first such file: a regular file, a folder, or a link
         that is not baker's, under one of those names.  Above all this
-        keeps a bake from replacing its own input scene.
+        keeps a bake from replacing its own input scene.  Also for a key
+        :func:`check_key` refuses.
     """
+    check_key(key)
     out = Path(out_dir)
     if not out.is_dir():
         return

@@ -174,6 +174,9 @@ BAD_INPUT = [
     (lambda t: ["bake", "--set", "near_field="],
      "--set near_field=: no value; give one (--set near_field=null for the default)"),
     (lambda t: ["bake", "--set", "directions=true"], "horizon.directions = true is invalid"),
+    # its stem '.' made the store of its results the store of every scene in OUT
+    (lambda t: ["bake", _box_glb(t / "..glb")],
+     "..glb: outputs named after it would be hidden files ('..glb'); rename the scene file"),
     (lambda t: ["bake", "--config", _bad(t, "horizon:\n  directions: many\n")],
      "horizon.directions = 'many' is invalid; expected an integer >= 1 and <= 1024"),
     (lambda t: ["bake", "--set", "directions=0"], "horizon.directions = 0 is invalid"),
