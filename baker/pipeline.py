@@ -264,6 +264,9 @@ def check_output_folder(out_dir: str | Path) -> None:
     if not str(out_dir).strip():
         raise BakerError("-o '': the output folder is empty; name one (-o . for the "
                          "current folder)")
+    if out.is_symlink() and not out.exists():
+        raise BakerError(f"{out}: a link to {os.readlink(out)}, which does not exist; create "
+                         "that folder or choose another with -o")
     existing = next(p for p in (out, *out.absolute().parents) if p.exists())
     if not existing.is_dir():
         raise BakerError(f"{out}: cannot create the output folder ({existing} is a file); "

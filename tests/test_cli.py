@@ -238,6 +238,17 @@ def test_what_is_not_baked_as_the_file_has_it_is_noted(tmp_path):
     assert json.loads((tmp_path / "out" / "lines.bake.json").read_text())["notes"] == [note]
 
 
+def test_output_folder_that_is_a_dangling_link(tmp_path):
+    """It gave exit 1, 'File exists'."""
+    (tmp_path / "gone").symlink_to("nowhere/x")
+    proc = run("bake", "-o", tmp_path / "gone", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == (f"baker: error: {tmp_path / 'gone'}: a link to nowhere/x, "
+                                   "which does not exist; create that folder or choose "
+                                   "another with -o")
+    assert (tmp_path / "gone").is_symlink() and not (tmp_path / "nowhere").exists()
+
+
 def test_output_folder_that_is_not_writable(tmp_path):
     """/proc takes no new folders, even from root (permission bits would not stop root)."""
     proc = run("bake", "-o", "/proc/baker-out", cwd=tmp_path)
