@@ -18,8 +18,10 @@ Every file is first written into a fresh hidden *generation* folder,
 2. links the switch beside its name and renames it over the old one: one
    atomic step, the moment the new result becomes visible;
 3. does the same for each follower;
-4. removes the parts the new result no longer names and the generation it
-   replaced.
+4. removes the parts the new result no longer names, the generation it
+   replaced and generations whose writer is gone (killed bakes: each writer
+   holds a lock on its generation for its life, which the kernel drops at a
+   kill; commits of one key hold another, so they never interleave).
 
 Whenever the process is killed, ``OUT`` therefore holds the old switch with
 all its parts or the new switch with all of its parts, never a partial file;
@@ -29,7 +31,7 @@ system without hard links), so pipelines can copy, zip and commit them.  A
 visible name is baker's when it is the same file as (or, for copies, has the
 same bytes as) that name in one of the key's generations; anything else
 under an output's name is refused (:func:`refuse_foreign_outputs`).
-Leftovers of a killed bake are removed by a later commit of the same key.
+Leftovers of a killed bake are removed by the next commit of the same key.
 """
 
 from __future__ import annotations
@@ -46,11 +48,18 @@ from typing import Callable
 
 from .errors import BakerError
 
+try:
+    import fcntl
+except ImportError:  # Windows: no advisory locks, so leftovers go by age
+    fcntl = None
+
 STORE = ".baker"
-#: an unpublished generation older than this was left by a killed bake (exports take seconds)
+#: without locks, an unpublished generation older than this was left by a killed bake
 STALE_SECONDS = 600
-#: a commit's temporary lives for one rename: one older than this was left by a kill
-TEMPORARY_STALE_SECONDS = 60
+#: held by the process writing a generation, for its life (the kernel drops it at a kill)
+WRITER_LOCK = ".writing"
+#: held by the commit of a key, so commits of one key never interleave
+COMMIT_LOCK = ".commit"
 #: hex digits of a part's content digest in its name
 DIGEST_DIGITS = 12
 
@@ -95,11 +104,13 @@ class Publication:
 
     def __enter__(self) -> "Publication":
         self.folder.mkdir(parents=True)
+        self._writing = _lock(self.folder / WRITER_LOCK)
         return self
 
     def __exit__(self, kind, value, traceback) -> None:
         if kind is not None:  # failed or interrupted: the previous result stays as it was
             shutil.rmtree(self.folder, ignore_errors=True)
+        os.close(self._writing)
 
     def part(self, name: str, write: Callable[[Path], None]) -> str:
         """Write a part with ``write(path)``; returns its visible, content-named name."""
@@ -122,6 +133,13 @@ class Publication:
 
     def commit(self) -> None:
         """Make this generation the visible result (the switch's rename is the moment)."""
+        commit = _lock(self.store / COMMIT_LOCK, wait=True)
+        try:
+            self._commit()
+        finally:
+            os.close(commit)
+
+    def _commit(self) -> None:
         names = [*self.parts, *self.stable]
         # checked before the bake started (refuse_foreign_outputs); checked again here
         # because a file may have appeared under an output's name since
@@ -140,12 +158,10 @@ class Publication:
         self._clean(previous, set(names))
 
     def _clean(self, previous: str | None, names: set[str]) -> None:
-        # generations to remove: the one replaced, and leftovers of killed bakes; a
-        # younger one may be another bake of the same scene still exporting
-        now = time.time()
-        done = [g for g in self.store.iterdir()
-                if g.is_dir() and not g.is_symlink() and g != self.folder
-                and (g.name == previous or now - g.stat().st_mtime > STALE_SECONDS)]
+        # generations to remove: the one replaced, and those whose writer is gone (a
+        # killed bake's); one whose writer lives is another bake of this key, exporting
+        done = [g for g in self.store.iterdir() if g.is_dir() and not g.is_symlink()
+                and g != self.folder and (g.name == previous or not _writer_alive(g))]
         match = re.compile("|".join(f"(?:{p})" for p in self.patterns))
         legacy = os.path.join(STORE, self.key, "current", "")
         for visible in self.out.iterdir():
@@ -158,12 +174,40 @@ class Publication:
                 visible.unlink()
         for generation in done:
             shutil.rmtree(generation, ignore_errors=True)
-        # temporaries of killed commits: .<name>.<8 hex>.tmp
+        # temporaries of killed commits (.<name>.<8 hex>.tmp): commits of this key do
+        # not interleave, so any there now is a leftover
         for temporary in self.out.glob(".*.tmp"):
             name = temporary.name[1:-13]
-            if (match.fullmatch(name) or name in names) and \
-                    now - temporary.lstat().st_mtime > TEMPORARY_STALE_SECONDS:
+            if match.fullmatch(name) or name in names:
                 temporary.unlink()
+
+
+def _lock(path: Path, wait: bool = False) -> int | None:
+    """Open ``path`` and lock it exclusively; the descriptor (the lock lives while it is
+    open), or None when another process holds it and ``wait`` is False."""
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    if fcntl is None:
+        return fd
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def _writer_alive(generation: Path) -> bool:
+    """Whether the process that writes ``generation`` still runs (it holds its lock)."""
+    if fcntl is None:
+        return time.time() - generation.stat().st_mtime <= STALE_SECONDS
+    try:
+        fd = _lock(generation / WRITER_LOCK)
+    except OSError:  # removed meanwhile, or unreadable: leave it
+        return True
+    if fd is None:
+        return True
+    os.close(fd)
+    return False
 
 
 def check_key(key: str, source: str | Path | None = None) -> None:

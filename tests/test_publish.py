@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import random
@@ -15,7 +16,7 @@ import pytest
 from test_cli import BAKER
 
 from baker.images import read_exr
-from baker.publish import STALE_SECONDS, STORE, Publication
+from baker.publish import STORE, WRITER_LOCK, Publication
 
 
 #: the names of the results published here; ``page.<n>.txt`` as earlier versions named pages
@@ -35,6 +36,10 @@ def _publish(out, parts, switch="switch", follower=None):
     return names
 
 
+def _generations(out):
+    return sorted((out / STORE / "scene").glob("g-*"))
+
+
 def _visible(out):
     return {p.name: p.read_text() for p in out.iterdir() if not p.name.startswith(".")}
 
@@ -49,8 +54,7 @@ def test_a_result_is_regular_files_named_by_its_switch(tmp_path):
     second = _publish(tmp_path, {"part.txt": "2"}, follower="2")  # one part fewer
     assert _visible(tmp_path) == {second[0]: "2", "follower.txt": "2",
                                   "switch.txt": " ".join(["switch", *second])}
-    generations = [p for p in (tmp_path / STORE / "scene").iterdir() if not p.is_symlink()]
-    assert len(generations) == 1  # the replaced generation is gone too
+    assert len(_generations(tmp_path)) == 1  # the replaced generation is gone too
 
 
 def test_the_same_result_again_keeps_its_names(tmp_path):
@@ -78,10 +82,10 @@ def test_a_failure_before_commit_keeps_the_previous_result(tmp_path):
             pub.path("switch.txt").write_text("half")
             raise RuntimeError("disk full")
     assert _visible(tmp_path) == before and names[0] in before
-    assert len(list((tmp_path / STORE / "scene").iterdir())) == 2  # current + generation
+    assert len(_generations(tmp_path)) == 1  # the failed one is gone
 
 
-def test_a_killed_generation_is_cleaned_by_a_later_bake(tmp_path):
+def test_a_killed_generation_is_cleaned_by_the_next_bake(tmp_path):
     _publish(tmp_path, {"part.txt": "1"})
     store = tmp_path / STORE / "scene"
     orphan, busy = store / "g-orphan", store / "g-busy"  # busy: another bake, exporting
@@ -89,14 +93,18 @@ def test_a_killed_generation_is_cleaned_by_a_later_bake(tmp_path):
         folder.mkdir()
         (folder / "part.0123456789ab.txt").write_text(folder.name)
     os.link(orphan / "part.0123456789ab.txt", tmp_path / "part.0123456789ab.txt")
-    temporary = tmp_path / ".switch.txt.0badf00d.tmp"  # killed between link and rename
-    temporary.write_text("1")
-    stale = time.time() - STALE_SECONDS - 1
-    for path in (orphan, temporary):
-        os.utime(path, (stale, stale))
-    names = _publish(tmp_path, {"part.txt": "2"})
-    assert not orphan.exists() and busy.exists() and not temporary.exists()
+    (tmp_path / ".switch.txt.0badf00d.tmp").write_text("1")  # killed between link and rename
+    writing = os.open(busy / WRITER_LOCK, os.O_RDWR | os.O_CREAT)
+    fcntl.flock(writing, fcntl.LOCK_EX)  # as its writer holds it while it lives
+    try:
+        names = _publish(tmp_path, {"part.txt": "2"})
+    finally:
+        os.close(writing)
+    assert not orphan.exists() and busy.exists()  # however young the orphan
     assert _visible(tmp_path) == {names[0]: "2", "switch.txt": " ".join(["switch", *names])}
+    assert not list(tmp_path.glob(".*.tmp"))
+    _publish(tmp_path, {"part.txt": "3"})
+    assert not busy.exists()  # its writer has gone since
 
 
 def test_outputs_of_earlier_versions_links_are_replaced(tmp_path):
@@ -201,7 +209,7 @@ def test_commit_refuses_a_file_that_appeared_under_an_output_name(tmp_path):
             (tmp_path / "switch.txt").write_text("the user's")
             pub.commit()
     assert (tmp_path / "switch.txt").read_text() == "the user's"
-    assert list((tmp_path / STORE / "scene").iterdir()) == []  # the generation is gone
+    assert _generations(tmp_path) == []  # the generation is gone
 
 
 def _unwrap_children(folder: Path) -> list[int]:
