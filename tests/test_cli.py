@@ -210,13 +210,16 @@ BAD_INPUT = [
 @pytest.mark.parametrize("make_args,message", BAD_INPUT)
 def test_bad_input_is_one_line_nonzero_and_writes_nothing(tmp_path, make_args, message):
     out = tmp_path / "out"
-    proc = run(*make_args(tmp_path), "-o", out, cwd=tmp_path)
+    args = make_args(tmp_path)
+    inputs = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    proc = run(*args, "-o", out, cwd=tmp_path)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("baker: error: "), proc.stderr
     assert (message.search(lines[0]) if isinstance(message, re.Pattern) else message in lines[0])
     assert "Traceback" not in proc.stderr
     assert not out.exists()
+    assert {p: p.read_bytes() for p in inputs} == inputs  # the input untouched
 
 
 def test_a_required_extension_that_changes_no_geometry_is_read(tmp_path):
