@@ -136,6 +136,20 @@ def test_multi_page_glb_passes_the_validator(tmp_path):
     assert len(gltf.materials) == result.atlas.pages == len(list(tmp_path.glob("*.exr")))
 
 
+@pytest.mark.parametrize("name", ["TestScene.gltf", "delft.glb", *(
+    f"village/{house}.glb" for house in ("house1-1", "house-3-0", "house-4-2", "house-5-3",
+                                         "tree-lime-2-0"))])
+def test_every_real_scene_bakes_to_a_glb_the_validator_passes(tmp_path, name):
+    from baker.pipeline import bake_file
+
+    bake_file(DATA / name, config_from_dict({"horizon": {"directions": 4},
+                                              "atlas": {"texels_per_unit": 0.5}}),
+              out_dir=tmp_path, cache_dir=tmp_path / "cache")
+    glb = tmp_path / f"{Path(name).stem}.glb"
+    report = _validate(glb)
+    assert report["issues"]["numErrors"] == 0, report["issues"]["messages"]
+
+
 def test_zero_area_faces_never_name_a_missing_material(tmp_path):
     """xatlas leaves zero-area faces out of every chart (page 2**32 - 1): the house's 7
     such faces gave primitives with material 4294967295, which three.js's GLTFLoader
