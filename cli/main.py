@@ -238,9 +238,11 @@ def _compare(args) -> int:
 
     config = load_config(args.config, args.overrides)
     if args.against_config or args.against_overrides:
-        # --set was checked above: what fails now is --against-set or --against
+        # --set was checked above: what fails now is --against-set or --against; without
+        # --against-config the second bake is the first with method embree, then --against-set
+        embree = [] if args.against_config else ["method=embree"]
         against = load_config(args.against_config or args.config,
-                              args.overrides + args.against_overrides, "--against-set")
+                              args.overrides + embree + args.against_overrides, "--against-set")
     else:
         against = dataclasses.replace(config, shading=ShadingOptions(method="embree"))
     lines = {}

@@ -96,9 +96,20 @@ def test_compare_command_on_the_demo(tmp_path):
     assert page_file(out, kind="diff", suffix="png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_against_set_alone_keeps_the_second_bake_on_rays(tmp_path):
+    """--against-set samples=16 baked the second bake with the horizon search."""
+    proc = run("compare", "-o", tmp_path / "out", "--against-set", "samples=16", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "out" / "demo.compare.json").read_text())
+    assert summary["methods"] == ["horizon", "embree"]
+    report = json.loads((tmp_path / "out" / "embree" / "demo.bake.json").read_text())
+    assert report["settings"]["rays"]["samples"] == 16
+
+
 def test_compare_two_configs_and_refuse_different_texels(tmp_path):
     proc = run("compare", DATA / "delft.glb", "-o", tmp_path / "k", "--set", "directions=4",
-               "--against-set", "directions=32", cwd=tmp_path)
+               "--against-set", "method=horizon", "--against-set", "directions=32",
+               cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((tmp_path / "k" / "delft.compare.json").read_text())
     assert summary["labels"] == ["a", "b"] and summary["errors"]["overall"]["texels"] > 500000
