@@ -10,34 +10,37 @@ A result is
   ``<stem>.bake.json``).
 
 Every file is first written into a fresh hidden *generation* folder,
-``OUT/.baker/<key>/<generation>/``.  :meth:`Publication.commit` then
+``OUT/.baker/<key>/g-<12 hex digits>/``.  :meth:`Publication.commit` then
 
-1. links each part into ``OUT`` under its digest name: nothing visible
-   changes, because that name is new (or holds the same bytes already: the
-   same bake writes the same bytes);
-2. links the switch beside its name and renames it over the old one: one
-   atomic step, the moment the new result becomes visible;
-3. does the same for each follower;
-4. removes the parts the new result no longer names, the generation it
-   replaced and generations whose writer is gone (killed bakes: each writer
-   holds a lock on its generation for its life, which the kernel drops at a
-   kill; commits of one key hold another, so they never interleave).
+1. records every new name with its SHA-256 in ``OUT/.baker/<key>/owned.json``,
+   the list of files baker published under that key (so whatever a kill
+   leaves visible is known to be baker's);
+2. renames each part into ``OUT``: nothing visible changes, because its name
+   is new (or holds the same bytes already: the same bake writes the same
+   bytes);
+3. renames the switch over its old file: one atomic step, the moment the new
+   result becomes visible; then each follower;
+4. removes the files of this key that the new result no longer names (where
+   they still hold what baker wrote) and the generations of killed bakes, and
+   records only the new result.
 
-Whenever the process is killed, ``OUT`` therefore holds the old switch with
-all its parts or the new switch with all of its parts, never a partial file;
-only a follower can be one result behind, between steps 2 and 3.  The visible
-files are regular files: hard links to the generation's (copies on a file
-system without hard links), so pipelines can copy, zip and commit them.  A
-visible name is baker's when it is the same file as (or, for copies, has the
-same bytes as) that name in one of the key's generations; anything else
-under an output's name is refused (:func:`refuse_foreign_outputs`).
-Leftovers of a killed bake are removed by the next commit of the same key.
+Whenever the process is killed or interrupted, ``OUT`` therefore holds the old
+switch with all its parts or the new switch with all of its parts, never a
+partial file; a follower can be one result behind (between the renames of
+step 3), and parts of a result whose switch never came stay until the next
+commit.  A visible name is baker's when ``owned.json`` lists it with the bytes
+it holds; anything else under an output's name is refused
+(:func:`refuse_foreign_outputs`).  Each writer holds a lock on its generation
+for its life, which the kernel drops at any death, so the next commit tells a
+killed bake's generation from one still being written; commits of one key
+hold another lock and never interleave.  baker never follows a link in
+``OUT/.baker``: a store that is not baker's own layout is refused.
 """
 
 from __future__ import annotations
 
-import filecmp
 import hashlib
+import json
 import os
 import re
 import shutil
@@ -60,8 +63,13 @@ STALE_SECONDS = 600
 WRITER_LOCK = ".writing"
 #: held by the commit of a key, so commits of one key never interleave
 COMMIT_LOCK = ".commit"
+#: the files baker published under a key: name -> [{digest, size, inode, mtime}] (two
+#: while a commit replaces one)
+OWNED = "owned.json"
 #: hex digits of a part's content digest in its name
 DIGEST_DIGITS = 12
+
+_GENERATION = re.compile(r"g-[0-9a-f]{12}")
 
 
 def content_name(name: str, digest: str) -> str:
@@ -88,8 +96,8 @@ class Publication:
         Which result in that folder (the scene's stem; a comparison's own key).
     patterns : list of str
         Regular expressions of every visible name a result of this key can
-        take: names of its parts that match them and are no longer used are
-        removed at the commit.
+        take, the names of earlier versions of baker included: links of
+        earlier versions under them are removed at the commit.
     """
 
     def __init__(self, out_dir: str | Path, key: str, patterns: list[str]):
@@ -103,24 +111,22 @@ class Publication:
         self.stable: list[str] = []  # the switch first, then the followers
 
     def __enter__(self) -> "Publication":
+        _check_store(self.out, self.key)
         self.folder.mkdir(parents=True)
         self._writing = _lock(self.folder / WRITER_LOCK)
         return self
 
     def __exit__(self, kind, value, traceback) -> None:
-        if kind is not None:  # failed or interrupted: the previous result stays as it was
-            shutil.rmtree(self.folder, ignore_errors=True)
+        # what is still here was never made visible (a failure, or an interruption,
+        # before its rename): the previous result stays as it was
+        shutil.rmtree(self.folder, ignore_errors=True)
         os.close(self._writing)
 
     def part(self, name: str, write: Callable[[Path], None]) -> str:
         """Write a part with ``write(path)``; returns its visible, content-named name."""
         path = self.folder / name
         write(path)
-        digest = hashlib.sha256()
-        with open(path, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                digest.update(block)
-        named = content_name(name, digest.hexdigest()[:DIGEST_DIGITS])
+        named = content_name(name, _sha256(path)[:DIGEST_DIGITS])
         os.replace(path, self.folder / named)
         self.parts.append(named)
         return named
@@ -144,70 +150,37 @@ class Publication:
         # checked before the bake started (refuse_foreign_outputs); checked again here
         # because a file may have appeared under an output's name since
         refuse_foreign_outputs(self.out, self.key, [re.escape(n) for n in names])
-        # parts first: a part's name is new, or already holds the same bytes (an
-        # unchanged page), so nothing visible changes until the switch
-        for name in names:
-            temporary = self.out / f".{name}.{uuid.uuid4().hex[:8]}.tmp"
-            _link_or_copy(self.folder / name, temporary)
-            os.replace(temporary, self.out / name)
-        current = self.store / "current"
-        previous = os.readlink(current) if current.is_symlink() else None
-        link = self.store / f".current.{uuid.uuid4().hex[:8]}"
-        os.symlink(self.folder.name, link)
-        os.replace(link, current)  # the hidden record of the last result
-        self._clean(previous, set(names))
+        owned = _read_owned(self.store)
+        new = {name: [_entry(self.folder / name)] for name in names}
+        # before anything becomes visible: a name may then hold the old bytes or the new
+        _write_owned(self.store, {**owned, **{n: owned.get(n, []) + e for n, e in new.items()}})
+        for name in names:  # parts, the switch, followers
+            os.replace(self.folder / name, self.out / name)
+        for name, entries in owned.items():
+            path = self.out / name
+            if name not in new and path.is_file() and not path.is_symlink() \
+                    and _matches(path, entries):
+                path.unlink()
+        self._clean_leftovers()
+        _write_owned(self.store, new)
 
-    def _clean(self, previous: str | None, names: set[str]) -> None:
-        # generations to remove: the one replaced, and those whose writer is gone (a
-        # killed bake's); one whose writer lives is another bake of this key, exporting
-        done = [g for g in self.store.iterdir() if g.is_dir() and not g.is_symlink()
-                and g != self.folder and (g.name == previous or not _writer_alive(g))]
+    def _clean_leftovers(self) -> None:
+        # links published by earlier versions of baker, and their store's record
         match = re.compile("|".join(f"(?:{p})" for p in self.patterns))
         legacy = os.path.join(STORE, self.key, "current", "")
         for visible in self.out.iterdir():
-            if visible.name in names or not match.fullmatch(visible.name):
-                continue
-            if visible.is_symlink():  # earlier versions of baker linked their outputs
-                if os.readlink(visible).startswith(legacy):
-                    visible.unlink()
-            elif any(_same(visible, g / visible.name) for g in done):
+            if visible.is_symlink() and match.fullmatch(visible.name) \
+                    and os.readlink(visible).startswith(legacy):
                 visible.unlink()
-        for generation in done:
-            shutil.rmtree(generation, ignore_errors=True)
-        # temporaries of killed commits (.<name>.<8 hex>.tmp): commits of this key do
-        # not interleave, so any there now is a leftover
-        for temporary in self.out.glob(".*.tmp"):
-            name = temporary.name[1:-13]
-            if match.fullmatch(name) or name in names:
-                temporary.unlink()
-
-
-def _lock(path: Path, wait: bool = False) -> int | None:
-    """Open ``path`` and lock it exclusively; the descriptor (the lock lives while it is
-    open), or None when another process holds it and ``wait`` is False."""
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    if fcntl is None:
-        return fd
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
-        return None
-    return fd
-
-
-def _writer_alive(generation: Path) -> bool:
-    """Whether the process that writes ``generation`` still runs (it holds its lock)."""
-    if fcntl is None:
-        return time.time() - generation.stat().st_mtime <= STALE_SECONDS
-    try:
-        fd = _lock(generation / WRITER_LOCK)
-    except OSError:  # removed meanwhile, or unreadable: leave it
-        return True
-    if fd is None:
-        return True
-    os.close(fd)
-    return False
+        current = self.store / "current"
+        if current.is_symlink():
+            current.unlink()
+        # generations of killed bakes; one whose writer lives is another bake of this key
+        for generation in self.store.iterdir():
+            if (_GENERATION.fullmatch(generation.name) and generation != self.folder
+                    and generation.is_dir() and not generation.is_symlink()
+                    and not _writer_alive(generation)):
+                shutil.rmtree(generation, ignore_errors=True)
 
 
 def check_key(key: str, source: str | Path | None = None) -> None:
@@ -240,50 +213,116 @@ def refuse_foreign_outputs(out_dir: str | Path, key: str, patterns: list[str]) -
         Naming the first such file: a regular file, a folder, or a link
         that is not baker's, under one of those names.  Above all this
         keeps a bake from replacing its own input scene.  Also for a key
-        :func:`check_key` refuses.
+        :func:`check_key` refuses, and for a store that is not baker's
+        layout (:func:`_check_store`).
     """
     check_key(key)
     out = Path(out_dir)
     if not out.is_dir():
         return
+    _check_store(out, key)
+    store = out / STORE / key
+    owned = _read_owned(store)
     match = re.compile("|".join(f"(?:{p})" for p in patterns))
     for path in sorted(out.iterdir()):
-        if match.fullmatch(path.name) and not _owned(path, out / STORE / key):
+        if match.fullmatch(path.name) and not _owned(path, key, owned):
             what = "a folder" if path.is_dir() and not path.is_symlink() else "a file"
             raise BakerError(f"{path}: {what} baker did not write has the name of an output; "
                              "bake into another folder with -o (baker never replaces files "
                              "it did not write)")
 
 
-def _owned(path: Path, store: Path) -> bool:
-    """Whether ``path`` is a result file of the key whose generations are in ``store``."""
-    if path.is_symlink():  # as earlier versions of baker published
-        return os.readlink(path) == os.path.join(STORE, store.name, "current", path.name)
+def _check_store(out: Path, key: str) -> None:
+    """Refuse ``OUT/.baker`` or ``OUT/.baker/<key>`` when it is a link or not a folder:
+    baker removes folders in its store, and must never follow a link out of ``OUT``."""
+    for path in (out / STORE, out / STORE / key):
+        if path.is_symlink() or (os.path.lexists(path) and not path.is_dir()):
+            raise BakerError(f"{path}: baker's store is a link or a file, not the folder "
+                             "baker made; remove it, or bake into another folder with -o")
+
+
+def _owned(path: Path, key: str, owned: dict) -> bool:
+    """Whether ``path`` is a file baker published under ``key`` (listed in ``owned``
+    with the bytes it holds), or a link of an earlier version of baker."""
+    if path.is_symlink():
+        return os.readlink(path) == os.path.join(STORE, key, "current", path.name)
     if not os.path.lexists(path):
         return True
-    if not path.is_file() or not store.is_dir():
+    return path.is_file() and _matches(path, owned.get(path.name))
+
+
+def _entry(path: Path) -> dict:
+    """What :data:`OWNED` records of a file: its digest, and its size, inode and
+    modification time (which let a later check skip the digest)."""
+    stat = path.stat()
+    return {"sha256": _sha256(path), "size": stat.st_size, "inode": stat.st_ino,
+            "mtime_ns": stat.st_mtime_ns}
+
+
+def _matches(path: Path, entries) -> bool:
+    """Whether ``path`` still holds the bytes one of ``entries`` records (a file
+    copied, zipped and unpacked keeps its bytes, not its inode)."""
+    if not isinstance(entries, list):
         return False
-    return any(_same(path, g / path.name) for g in store.iterdir()
-               if g.is_dir() and not g.is_symlink())
-
-
-def _same(visible: Path, stored: Path) -> bool:
-    """Whether ``visible`` is ``stored`` (a hard link) or, for a copy, has its bytes."""
     try:
-        if os.path.samefile(visible, stored):
+        stat = path.stat()
+        sized = [e for e in entries if isinstance(e, dict) and e.get("size") == stat.st_size]
+        if any((e.get("inode"), e.get("mtime_ns")) == (stat.st_ino, stat.st_mtime_ns)
+               for e in sized):
             return True
-        return (visible.stat().st_size == stored.stat().st_size
-                and filecmp.cmp(visible, stored, shallow=False))
+        return bool(sized) and _sha256(path) in {e.get("sha256") for e in sized}
     except OSError:
         return False
 
 
-def _link_or_copy(source: Path, target: Path) -> None:
-    """Hard-link ``source`` as the new name ``target``, or copy it where the file
-    system has no hard links."""
+def _read_owned(store: Path) -> dict:
+    """The :data:`OWNED` record of a store ({} when there is none or it is unreadable:
+    then nothing there counts as baker's)."""
     try:
-        os.link(source, target)
-    except OSError:
-        if os.path.lexists(target):
-            raise
-        shutil.copyfile(source, target)
+        record = json.loads((store / OWNED).read_text())
+    except (OSError, ValueError):
+        return {}
+    files = record.get("files") if isinstance(record, dict) else None
+    return files if isinstance(files, dict) else {}
+
+
+def _write_owned(store: Path, files: dict) -> None:
+    temporary = store / f".{OWNED}.{uuid.uuid4().hex[:8]}"
+    temporary.write_text(json.dumps({"files": files}, indent=1) + "\n")
+    os.replace(temporary, store / OWNED)
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _lock(path: Path, wait: bool = False) -> int | None:
+    """Open ``path`` and lock it exclusively; the descriptor (the lock lives while it is
+    open), or None when another process holds it and ``wait`` is False."""
+    fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
+    if fcntl is None:
+        return fd
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def _writer_alive(generation: Path) -> bool:
+    """Whether the process that writes ``generation`` still runs (it holds its lock)."""
+    if fcntl is None:
+        return time.time() - generation.stat().st_mtime <= STALE_SECONDS
+    try:
+        fd = _lock(generation / WRITER_LOCK)
+    except OSError:  # removed meanwhile, or a link: leave it
+        return True
+    if fd is None:
+        return True
+    os.close(fd)
+    return False

@@ -263,6 +263,11 @@ def _compare(args) -> int:
     return 0
 
 
+#: what a stopped bake leaves (baker.publish)
+_WHOLE = "the output folder holds a whole result: the previous one, or the new one if it " \
+    "was already published"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
@@ -281,12 +286,10 @@ def main(argv: list[str] | None = None) -> int:
               "untouched", file=sys.stderr)
         return EXIT_IO
     except KeyboardInterrupt:
-        print("baker: interrupted; outputs already in place were left untouched",
-              file=sys.stderr)
+        print(f"baker: interrupted; {_WHOLE}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except _Terminated:
-        print("baker: terminated; outputs already in place were left untouched",
-              file=sys.stderr)
+        print(f"baker: terminated; {_WHOLE}", file=sys.stderr)
         return EXIT_TERMINATED
     return EXIT_USAGE
 

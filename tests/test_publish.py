@@ -16,7 +16,7 @@ import pytest
 from test_cli import BAKER
 
 from baker.images import read_exr
-from baker.publish import STORE, WRITER_LOCK, Publication
+from baker.publish import OWNED, STORE, WRITER_LOCK, Publication
 
 
 #: the names of the results published here; ``page.<n>.txt`` as earlier versions named pages
@@ -44,6 +44,10 @@ def _visible(out):
     return {p.name: p.read_text() for p in out.iterdir() if not p.name.startswith(".")}
 
 
+def _owned(out, key="scene"):
+    return set(json.loads((out / STORE / key / OWNED).read_text())["files"])
+
+
 def test_a_result_is_regular_files_named_by_its_switch(tmp_path):
     first = _publish(tmp_path, {"part.txt": "1", "page.0.txt": "1"}, follower="1")
     assert [n.split(".")[0] for n in first] == ["part", "page"]  # content-named
@@ -51,26 +55,40 @@ def test_a_result_is_regular_files_named_by_its_switch(tmp_path):
                                   "switch.txt": " ".join(["switch", *first])}
     for path in tmp_path.iterdir():
         assert path.name == STORE or (path.is_file() and not path.is_symlink())
+    assert not any(p.is_symlink() for p in (tmp_path / STORE).rglob("*"))
     second = _publish(tmp_path, {"part.txt": "2"}, follower="2")  # one part fewer
     assert _visible(tmp_path) == {second[0]: "2", "follower.txt": "2",
                                   "switch.txt": " ".join(["switch", *second])}
-    assert len(_generations(tmp_path)) == 1  # the replaced generation is gone too
+    assert _generations(tmp_path) == []  # a generation lives only while it is written
+    assert _owned(tmp_path) == {*second, "switch.txt", "follower.txt"}
 
 
 def test_the_same_result_again_keeps_its_names(tmp_path):
     first = _publish(tmp_path, {"part.txt": "same"})
     assert _publish(tmp_path, {"part.txt": "same"}) == first
-    assert (tmp_path / first[0]).stat().st_nlink == 2  # the new generation's file
 
 
-def test_without_hard_links_the_files_are_copies(tmp_path, monkeypatch):
-    def no_links(source, target):
-        raise OSError(1, "Operation not permitted")
-    monkeypatch.setattr(os, "link", no_links)
-    first = _publish(tmp_path, {"part.txt": "1"})
-    assert (tmp_path / first[0]).stat().st_nlink == 1
-    second = _publish(tmp_path, {"part.txt": "2"})  # owned by content: replaced
-    assert _visible(tmp_path) == {second[0]: "2", "switch.txt": " ".join(["switch", *second])}
+def test_a_result_copied_and_unpacked_is_still_bakers(tmp_path):
+    """Owned by the bytes: zip keeps them, not the inode or the time."""
+    import shutil
+
+    _publish(tmp_path / "a", {"part.txt": "1"})
+    shutil.copytree(tmp_path / "a", tmp_path / "b")  # new inodes
+    for path in (tmp_path / "b").iterdir():
+        os.utime(path, (1, 1))
+    second = _publish(tmp_path / "b", {"part.txt": "2"})
+    assert _visible(tmp_path / "b") == {second[0]: "2",
+                                        "switch.txt": " ".join(["switch", *second])}
+
+
+def test_a_file_changed_since_is_not_bakers(tmp_path):
+    from baker.errors import BakerError
+
+    _publish(tmp_path, {"part.txt": "1"})
+    (tmp_path / "switch.txt").write_text("the user's edit")
+    with pytest.raises(BakerError, match="switch.txt: a file baker did not write"):
+        _publish(tmp_path, {"part.txt": "2"})
+    assert (tmp_path / "switch.txt").read_text() == "the user's edit"
 
 
 def test_a_failure_before_commit_keeps_the_previous_result(tmp_path):
@@ -82,42 +100,78 @@ def test_a_failure_before_commit_keeps_the_previous_result(tmp_path):
             pub.path("switch.txt").write_text("half")
             raise RuntimeError("disk full")
     assert _visible(tmp_path) == before and names[0] in before
-    assert len(_generations(tmp_path)) == 1  # the failed one is gone
+    assert _generations(tmp_path) == []  # the failed one is gone
+
+
+def test_an_interrupted_commit_leaves_a_whole_result_and_the_next_cleans(tmp_path,
+                                                                         monkeypatch):
+    """Ctrl-C at the switch's rename: the parts are out, the old switch stays; what is
+    visible stays baker's, so the next bake replaces it (it refused it before)."""
+    old = _publish(tmp_path, {"part.txt": "1"})
+    real = os.replace
+
+    def interrupt_at_the_switch(source, target):
+        if Path(target).name == "switch.txt":
+            raise KeyboardInterrupt
+        return real(source, target)
+    monkeypatch.setattr(os, "replace", interrupt_at_the_switch)
+    with pytest.raises(KeyboardInterrupt):
+        _publish(tmp_path, {"part.txt": "2"})
+    monkeypatch.setattr(os, "replace", real)
+    stray = set(_visible(tmp_path)) - {*old, "switch.txt"}
+    assert len(stray) == 1 and _visible(tmp_path)["switch.txt"] == " ".join(["switch", *old])
+    assert stray <= _owned(tmp_path)
+    names = _publish(tmp_path, {"part.txt": "3"})
+    assert _visible(tmp_path) == {names[0]: "3", "switch.txt": " ".join(["switch", *names])}
 
 
 def test_a_killed_generation_is_cleaned_by_the_next_bake(tmp_path):
     _publish(tmp_path, {"part.txt": "1"})
     store = tmp_path / STORE / "scene"
-    orphan, busy = store / "g-orphan", store / "g-busy"  # busy: another bake, exporting
+    orphan, busy = store / "g-0000000000aa", store / "g-0000000000bb"  # busy: exporting
     for folder in (orphan, busy):
         folder.mkdir()
         (folder / "part.0123456789ab.txt").write_text(folder.name)
-    os.link(orphan / "part.0123456789ab.txt", tmp_path / "part.0123456789ab.txt")
-    (tmp_path / ".switch.txt.0badf00d.tmp").write_text("1")  # killed between link and rename
     writing = os.open(busy / WRITER_LOCK, os.O_RDWR | os.O_CREAT)
     fcntl.flock(writing, fcntl.LOCK_EX)  # as its writer holds it while it lives
     try:
-        names = _publish(tmp_path, {"part.txt": "2"})
+        _publish(tmp_path, {"part.txt": "2"})
     finally:
         os.close(writing)
     assert not orphan.exists() and busy.exists()  # however young the orphan
-    assert _visible(tmp_path) == {names[0]: "2", "switch.txt": " ".join(["switch", *names])}
-    assert not list(tmp_path.glob(".*.tmp"))
     _publish(tmp_path, {"part.txt": "3"})
     assert not busy.exists()  # its writer has gone since
 
 
+@pytest.mark.parametrize("planted", [STORE, f"{STORE}/scene"])
+def test_a_store_that_is_a_link_is_refused_and_never_followed(tmp_path, planted):
+    """A folder from elsewhere held .baker/scene -> a victim's folder: the clean-up
+    removed the victim's subfolders."""
+    from baker.errors import BakerError
+
+    victim = tmp_path / "victim"
+    (victim / "scene" / "projects").mkdir(parents=True)
+    (victim / "projects").mkdir()
+    out = tmp_path / "out"
+    (out / STORE).mkdir(parents=True) if planted != STORE else out.mkdir()
+    (out / planted).symlink_to(victim)
+    with pytest.raises(BakerError, match="baker's store is a link or a file"):
+        _publish(out, {"part.txt": "1"})
+    assert sorted(p.name for p in victim.rglob("*")) == ["projects", "projects", "scene"]
+
+
 def test_outputs_of_earlier_versions_links_are_replaced(tmp_path):
     """baker published links into .baker/<key>/current before; they are baker's."""
-    generation = tmp_path / STORE / "scene" / "g-old"
+    generation = tmp_path / STORE / "scene" / "g-0123456789ab"
     generation.mkdir(parents=True)
     for name in ("switch.txt", "page.0.txt"):
         (generation / name).write_text("old")
         (tmp_path / name).symlink_to(os.path.join(STORE, "scene", "current", name))
-    (tmp_path / STORE / "scene" / "current").symlink_to("g-old")
+    (tmp_path / STORE / "scene" / "current").symlink_to(generation.name)
     names = _publish(tmp_path, {"part.txt": "new"})
     assert _visible(tmp_path) == {names[0]: "new", "switch.txt": " ".join(["switch", *names])}
-    assert not any(p.is_symlink() for p in tmp_path.iterdir())
+    assert not any(p.is_symlink() for p in tmp_path.rglob("*"))
+    assert _generations(tmp_path) == []
 
 
 def _check_complete(out: Path, stem: str = "demo") -> int:
@@ -134,7 +188,9 @@ def _check_complete(out: Path, stem: str = "demo") -> int:
     # would leave the previous report, naming pages that are still there
     assert pages == report["files"]["exr"]
     visible = {p.name for p in out.iterdir() if not p.name.startswith(".")}
-    assert visible == {*pages, f"{stem}.glb", f"{stem}.bake.json"}
+    # pages of a commit killed before its switch may stand beside; they are baker's
+    stray = visible - {*pages, f"{stem}.glb", f"{stem}.bake.json"}
+    assert stray <= _owned(out, stem)
     assert all(p.is_file() and not p.is_symlink() for p in out.iterdir() if p.name in visible)
     return directions
 
