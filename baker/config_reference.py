@@ -93,8 +93,13 @@ def configuration_markdown() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    path = Path(argv[0]) if argv else DEFAULT_PATH
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m baker.config_reference",
+                                     description="Write the configuration reference (Markdown).")
+    parser.add_argument("path", nargs="?", type=Path, default=DEFAULT_PATH,
+                        help=f"where to write it (default {DEFAULT_PATH})")
+    path = parser.parse_args(sys.argv[1:] if argv is None else argv).path
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(configuration_markdown())
     print(f"wrote {path}")

@@ -164,7 +164,7 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
         raise SceneError(f"{path}: cannot read scene (not valid {path.suffix[1:].upper()} "
                          "text: the file is corrupt or not that format)") from None
     except Exception as exc:  # trimesh raises many types for corrupt files
-        raise SceneError(f"{path}: cannot read scene ({type(exc).__name__}: {exc})") from None
+        raise SceneError(f"{path}: cannot read scene ({_read_failure(path, exc)})") from None
 
     frame = _AXIS_TO_Z_UP[options.up_axis] @ np.diag([options.scale] * 3 + [1.0])
     instances, skipped, used = [], [], set()
@@ -294,6 +294,17 @@ def _read_gltf_document(path: Path):
             notes.append(f"mesh '{_name(mesh, m)}' has morph targets: baked in its base "
                          "shape, without their weights")
     return (_rewritten_gltf(path) if rewrite else str(path)), notes
+
+
+def _read_failure(path: Path, exc: Exception) -> str:
+    """What trimesh's exception says about a file, in the user's terms."""
+    if path.suffix.lower() == ".obj" and isinstance(exc, IndexError):
+        return "a face names a vertex the file does not have; the file is corrupt: re-export it"
+    if "allow_anywhere" in str(exc):  # trimesh's resolver refusing a path outside the folder
+        return ("a buffer or image URI points outside the scene's folder; baker reads only "
+                "files beside the scene")
+    return f"{type(exc).__name__}: {exc}" if str(exc) else \
+        f"{type(exc).__name__}: its data does not match its own description"
 
 
 def _entries(owner: dict, key: str) -> list[dict]:

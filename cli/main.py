@@ -37,7 +37,10 @@ def _terminate(signum, frame):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from baker import __version__
+
     parser = argparse.ArgumentParser(prog="baker", description="Sky-light lightmap baker.")
+    parser.add_argument("--version", action="version", version=f"baker {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     bake = sub.add_parser("bake", help="bake a scene's sky-visibility lightmap")
     compare = sub.add_parser("compare", help="bake a scene two ways and compare texel by texel "
@@ -140,7 +143,7 @@ def load_config(path: str | None, overrides: list[str], flag: str = "--set") -> 
     if parsed:
         if data is not None and not isinstance(data, dict):
             config_from_dict(data, source)  # raises the top-level error
-        data = apply_overrides(data or {}, parsed)
+        data = apply_overrides(data or {}, parsed, flag)
         source = f"{path} with {flag}" if path else flag
     return config_from_dict(data, source)
 

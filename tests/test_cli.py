@@ -13,6 +13,8 @@ import pytest
 from conftest import DATA, page_file
 from gltf_files import GltfBuilder
 
+import baker
+
 BAKER = Path(sys.executable).with_name("baker")
 
 
@@ -174,6 +176,11 @@ BAD_INPUT = [
     (lambda t: ["bake", "--set", "near_field="],
      "--set near_field=: no value; give one (--set near_field=null for the default)"),
     (lambda t: ["bake", "--set", "directions=true"], "horizon.directions = true is invalid"),
+    (lambda t: ["bake", _bad(t, "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 4\n", "past.obj")],
+     "past.obj: cannot read scene (a face names a vertex the file does not have; the file "
+     "is corrupt"),
+    (lambda t: ["compare", "--against-set", "directons=4"],
+     "--against-set: unknown key 'directons' (did you mean 'directions'?)"),
     # its stem '.' made the store of its results the store of every scene in OUT
     (lambda t: ["bake", _box_glb(t / "..glb")],
      "..glb: outputs named after it would be hidden files ('..glb'); rename the scene file"),
@@ -239,6 +246,11 @@ def test_what_is_not_baked_as_the_file_has_it_is_noted(tmp_path):
     note = "mesh 'wire': 1 primitive(s) of LINES left out (no surface to bake)"
     assert f"baker: note: {note}" in proc.stderr.splitlines()
     assert json.loads((tmp_path / "out" / "lines.bake.json").read_text())["notes"] == [note]
+
+
+def test_version():
+    proc = run("--version")
+    assert proc.returncode == 0 and proc.stdout.strip() == f"baker {baker.__version__}"
 
 
 def test_output_folder_that_is_a_dangling_link(tmp_path):

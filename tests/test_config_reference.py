@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import pytest
 import yaml
 
 from baker.config import SECTIONS, BakeConfig, _describe
@@ -54,3 +55,13 @@ def test_reference_is_a_table_with_four_columns():
     assert "| key | default | meaning | accepted values |" in text
     for cells in _rows(text).values():
         assert len(cells) == 3
+
+
+def test_help_writes_nothing(tmp_path, monkeypatch, capsys):
+    """--help was taken for the output path: it wrote the reference to a file named so."""
+    from baker.config_reference import main
+
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    assert "configuration reference" in capsys.readouterr().out and not list(tmp_path.iterdir())
