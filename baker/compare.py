@@ -71,7 +71,7 @@ def compare_file(path: str | Path | None, config: BakeConfig, against: BakeConfi
     if labels[0] == labels[1]:
         labels = ("a", "b")
     # every output of both bakes and of the comparison, checked before any work
-    refuse_foreign_outputs(out, f"{scene.name}.compare", comparison_patterns(scene.name))
+    refuse_foreign_outputs(out, scene.name, comparison_patterns(scene.name), kind="compare")
     for label in labels:
         refuse_foreign_outputs(out / label, scene.name, output_patterns(scene.name))
     results = []
@@ -163,7 +163,7 @@ def write_comparison(a: BakeResult, b: BakeResult, summary: dict, out_dir: str |
     # colour range: the 99th percentile of |b - a|, so a few outliers do not wash it out
     limit = max(float(np.percentile(errors, 99)) if len(errors) else 0.0, 1e-3)
     names = {"exr": [], "png": [], "report": f"{stem}.compare.json"}
-    with Publication(out_dir, f"{stem}.compare", comparison_patterns(stem)) as publication:
+    with Publication(out_dir, stem, comparison_patterns(stem), kind="compare") as publication:
         # each part is written at once, so the closures see this page
         for page in range(len(pages)):
             header = {"labels": " - ".join(summary["labels"][::-1]), "page": page}

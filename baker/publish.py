@@ -10,9 +10,9 @@ A result is
   ``<stem>.bake.json``).
 
 Every file is first written into a fresh hidden *generation* folder,
-``OUT/.baker/<key>/g-<12 hex digits>/``.  :meth:`Publication.commit` then
+``OUT/.baker/<kind>/<key>/g-<12 hex digits>/`` (kind ``bake`` or ``compare``).  :meth:`Publication.commit` then
 
-1. records every new name with its SHA-256 in ``OUT/.baker/<key>/owned.json``,
+1. records every new name with its SHA-256 in the store's ``owned.json``,
    the list of files baker published under that key (so whatever a kill
    leaves visible is known to be baker's);
 2. renames each part into ``OUT``: nothing visible changes, because its name
@@ -20,9 +20,9 @@ Every file is first written into a fresh hidden *generation* folder,
    bytes);
 3. renames the switch over its old file: one atomic step, the moment the new
    result becomes visible; then each follower;
-4. removes the files of this key that the new result no longer names (where
-   they still hold what baker wrote) and the generations of killed bakes, and
-   records only the new result.
+4. removes the files of this key that the new result no longer names (plain
+   output names only, and only where they still hold what baker wrote) and
+   the generations of killed bakes, and records only the new result.
 
 Whenever the process is killed or interrupted, ``OUT`` therefore holds the old
 switch with all its parts or the new switch with all of its parts, never a
@@ -70,6 +70,8 @@ OWNED = "owned.json"
 DIGEST_DIGITS = 12
 
 _GENERATION = re.compile(r"g-[0-9a-f]{12}")
+#: the stores' folders under OUT/.baker
+KINDS = ("bake", "compare")
 
 
 def content_name(name: str, digest: str) -> str:
@@ -100,20 +102,25 @@ class Publication:
         earlier versions under them are removed at the commit.
     """
 
-    def __init__(self, out_dir: str | Path, key: str, patterns: list[str]):
+    def __init__(self, out_dir: str | Path, key: str, patterns: list[str], kind: str = "bake"):
         check_key(key)
         self.out = Path(out_dir)
         self.key = key
+        self.kind = kind
         self.patterns = patterns
-        self.store = self.out / STORE / key
+        self.store = store_path(self.out, key, kind)
         self.folder = self.store / f"g-{uuid.uuid4().hex[:12]}"
         self.parts: list[str] = []
         self.stable: list[str] = []  # the switch first, then the followers
 
     def __enter__(self) -> "Publication":
-        _check_store(self.out, self.key)
+        _check_store(self.out, self.key, self.kind)
         self.folder.mkdir(parents=True)
-        self._writing = _lock(self.folder / WRITER_LOCK)
+        # the lock is taken under another name and renamed into place, so no clean-up
+        # ever finds this generation without its writer's lock held
+        taking = self.folder / f".{uuid.uuid4().hex[:8]}"
+        self._writing = _lock(taking, wait=True)
+        os.replace(taking, self.folder / WRITER_LOCK)
         return self
 
     def __exit__(self, kind, value, traceback) -> None:
@@ -149,38 +156,48 @@ class Publication:
         names = [*self.parts, *self.stable]
         # checked before the bake started (refuse_foreign_outputs); checked again here
         # because a file may have appeared under an output's name since
-        refuse_foreign_outputs(self.out, self.key, [re.escape(n) for n in names])
+        _refuse_foreign(self.out, self.key, self.kind, [re.escape(n) for n in names],
+                        locked=True)
         owned = _read_owned(self.store)
         new = {name: [_entry(self.folder / name)] for name in names}
         # before anything becomes visible: a name may then hold the old bytes or the new
         _write_owned(self.store, {**owned, **{n: owned.get(n, []) + e for n, e in new.items()}})
         for name in names:  # parts, the switch, followers
             os.replace(self.folder / name, self.out / name)
+        # only plain names of this key's outputs: the record is a file in OUT, and a
+        # forged one must not reach any other file
+        match = re.compile("|".join(f"(?:{p})" for p in self.patterns))
+        kept = {}  # what could not be removed stays baker's, for the next commit
         for name, entries in owned.items():
             path = self.out / name
-            if name not in new and path.is_file() and not path.is_symlink() \
-                    and _matches(path, entries):
-                path.unlink()
+            if (name not in new and match.fullmatch(name) and _plain(name) and path.is_file()
+                    and not path.is_symlink() and _matches(path, entries)
+                    and not _remove(path)):
+                kept[name] = entries
         self._clean_leftovers()
-        _write_owned(self.store, new)
+        _write_owned(self.store, {**kept, **new})
 
     def _clean_leftovers(self) -> None:
-        # links published by earlier versions of baker, and their store's record
+        # links published by earlier versions of baker (into .baker/<key>/current/)
         match = re.compile("|".join(f"(?:{p})" for p in self.patterns))
-        legacy = os.path.join(STORE, self.key, "current", "")
+        legacy = os.path.join(STORE, _legacy_key(self.key, self.kind), "current", "")
         for visible in self.out.iterdir():
             if visible.is_symlink() and match.fullmatch(visible.name) \
                     and os.readlink(visible).startswith(legacy):
-                visible.unlink()
-        current = self.store / "current"
-        if current.is_symlink():
-            current.unlink()
-        # generations of killed bakes; one whose writer lives is another bake of this key
-        for generation in self.store.iterdir():
-            if (_GENERATION.fullmatch(generation.name) and generation != self.folder
-                    and generation.is_dir() and not generation.is_symlink()
-                    and not _writer_alive(generation)):
-                shutil.rmtree(generation, ignore_errors=True)
+                _remove(visible)
+        old = self.out / STORE / _legacy_key(self.key, self.kind)
+        if old.name not in KINDS and old.is_dir() and not old.is_symlink() \
+                and (old / "current").is_symlink():
+            shutil.rmtree(old, ignore_errors=True)  # removes links inside, never follows them
+        for leftover in self.store.iterdir():
+            if leftover.is_symlink() or not leftover.is_dir():
+                # the record's temporaries of killed commits (commits do not interleave)
+                if leftover.name.startswith(f".{OWNED}."):
+                    _remove(leftover)
+            elif (_GENERATION.fullmatch(leftover.name) and leftover != self.folder
+                  and not _writer_alive(leftover)):
+                # a killed bake's; one whose writer lives is another bake of this key
+                shutil.rmtree(leftover, ignore_errors=True)
 
 
 def check_key(key: str, source: str | Path | None = None) -> None:
@@ -194,7 +211,34 @@ def check_key(key: str, source: str | Path | None = None) -> None:
                          "not start with '.'")
 
 
-def refuse_foreign_outputs(out_dir: str | Path, key: str, patterns: list[str]) -> None:
+def store_path(out: Path, key: str, kind: str = "bake") -> Path:
+    """``OUT/.baker/<kind>/<key>``: a bake's and a comparison's results of one stem
+    (a scene named ``demo.compare`` and the comparison of ``demo``) never share one."""
+    return Path(out) / STORE / kind / key
+
+
+def _legacy_key(key: str, kind: str) -> str:
+    """The store name earlier versions of baker used (``.baker/<key>``)."""
+    return key if kind == "bake" else f"{key}.{kind}"
+
+
+def _plain(name: str) -> bool:
+    """A name of a file directly in OUT, visible (not ``..``, not a path)."""
+    return bool(name) and not name.startswith(".") and "/" not in name and "\\" not in name
+
+
+def _remove(path: Path) -> bool:
+    """Remove a leftover; one that cannot go (in use, immutable) waits for the next
+    commit.  Returns whether it went."""
+    try:
+        path.unlink()
+    except OSError:
+        return False
+    return True
+
+
+def refuse_foreign_outputs(out_dir: str | Path, key: str, patterns: list[str],
+                           kind: str = "bake") -> None:
     """Refuse to publish over a file baker did not write.
 
     Parameters
@@ -216,36 +260,56 @@ def refuse_foreign_outputs(out_dir: str | Path, key: str, patterns: list[str]) -
         :func:`check_key` refuses, and for a store that is not baker's
         layout (:func:`_check_store`).
     """
+    _refuse_foreign(out_dir, key, kind, patterns, locked=False)
+
+
+def _refuse_foreign(out_dir, key: str, kind: str, patterns: list[str], locked: bool) -> None:
     check_key(key)
     out = Path(out_dir)
     if not out.is_dir():
         return
-    _check_store(out, key)
-    store = out / STORE / key
+    _check_store(out, key, kind)
+    store = store_path(out, key, kind)
     owned = _read_owned(store)
     match = re.compile("|".join(f"(?:{p})" for p in patterns))
     for path in sorted(out.iterdir()):
-        if match.fullmatch(path.name) and not _owned(path, key, owned):
-            what = "a folder" if path.is_dir() and not path.is_symlink() else "a file"
-            raise BakerError(f"{path}: {what} baker did not write has the name of an output; "
-                             "bake into another folder with -o (baker never replaces files "
-                             "it did not write)")
+        if not match.fullmatch(path.name) or _owned(path, key, kind, owned):
+            continue
+        if not locked and (store / COMMIT_LOCK).is_file():
+            # another bake of this key may have committed since the record was read:
+            # look again under the commit lock
+            lock = _lock(store / COMMIT_LOCK, wait=True)
+            try:
+                return _refuse_foreign(out, key, kind, patterns, locked=True)
+            finally:
+                os.close(lock)
+        what = "a folder" if path.is_dir() and not path.is_symlink() else "a file"
+        raise BakerError(f"{path}: {what} baker did not write has the name of an output; "
+                         "bake into another folder with -o (baker never replaces files "
+                         "it did not write)")
 
 
-def _check_store(out: Path, key: str) -> None:
-    """Refuse ``OUT/.baker`` or ``OUT/.baker/<key>`` when it is a link or not a folder:
-    baker removes folders in its store, and must never follow a link out of ``OUT``."""
-    for path in (out / STORE, out / STORE / key):
+def _check_store(out: Path, key: str, kind: str) -> None:
+    """Refuse a store, or a file baker keeps in it, that is a link or not what baker
+    makes: baker removes folders in its store and must never follow a link out of
+    ``OUT``, nor wait on a pipe."""
+    store = store_path(out, key, kind)
+    for path in (out / STORE, store.parent, store):
         if path.is_symlink() or (os.path.lexists(path) and not path.is_dir()):
             raise BakerError(f"{path}: baker's store is a link or a file, not the folder "
                              "baker made; remove it, or bake into another folder with -o")
+    for path in (store / OWNED, store / COMMIT_LOCK):
+        if path.is_symlink() or (os.path.lexists(path) and not path.is_file()):
+            raise BakerError(f"{path}: baker's record is a link or not a file; remove it, "
+                             "or bake into another folder with -o")
 
 
-def _owned(path: Path, key: str, owned: dict) -> bool:
+def _owned(path: Path, key: str, kind: str, owned: dict) -> bool:
     """Whether ``path`` is a file baker published under ``key`` (listed in ``owned``
     with the bytes it holds), or a link of an earlier version of baker."""
     if path.is_symlink():
-        return os.readlink(path) == os.path.join(STORE, key, "current", path.name)
+        return os.readlink(path) == os.path.join(STORE, _legacy_key(key, kind), "current",
+                                                 path.name)
     if not os.path.lexists(path):
         return True
     return path.is_file() and _matches(path, owned.get(path.name))
@@ -300,10 +364,11 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def _lock(path: Path, wait: bool = False) -> int | None:
+def _lock(path: Path, wait: bool = False, create: bool = True) -> int | None:
     """Open ``path`` and lock it exclusively; the descriptor (the lock lives while it is
     open), or None when another process holds it and ``wait`` is False."""
-    fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
+    flags = os.O_RDWR | (os.O_CREAT if create else 0) | getattr(os, "O_NOFOLLOW", 0)
+    fd = os.open(path, flags, 0o644)
     if fcntl is None:
         return fd
     try:
@@ -315,11 +380,14 @@ def _lock(path: Path, wait: bool = False) -> int | None:
 
 
 def _writer_alive(generation: Path) -> bool:
-    """Whether the process that writes ``generation`` still runs (it holds its lock)."""
-    if fcntl is None:
-        return time.time() - generation.stat().st_mtime <= STALE_SECONDS
+    """Whether the process that writes ``generation`` still runs (it holds its lock).
+
+    A generation without its lock file is one being set up (or one of an earlier
+    version of baker): alive while it is younger than :data:`STALE_SECONDS`."""
     try:
-        fd = _lock(generation / WRITER_LOCK)
+        if fcntl is None or not (generation / WRITER_LOCK).is_file():
+            return time.time() - generation.stat().st_mtime <= STALE_SECONDS
+        fd = _lock(generation / WRITER_LOCK, create=False)
     except OSError:  # removed meanwhile, or a link: leave it
         return True
     if fd is None:

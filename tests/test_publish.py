@@ -16,7 +16,7 @@ import pytest
 from test_cli import BAKER
 
 from baker.images import read_exr
-from baker.publish import OWNED, STORE, WRITER_LOCK, Publication
+from baker.publish import OWNED, STORE, WRITER_LOCK, Publication, store_path
 
 
 #: the names of the results published here; ``page.<n>.txt`` as earlier versions named pages
@@ -37,7 +37,7 @@ def _publish(out, parts, switch="switch", follower=None):
 
 
 def _generations(out):
-    return sorted((out / STORE / "scene").glob("g-*"))
+    return sorted(store_path(out, "scene").glob("g-*"))
 
 
 def _visible(out):
@@ -45,7 +45,7 @@ def _visible(out):
 
 
 def _owned(out, key="scene"):
-    return set(json.loads((out / STORE / key / OWNED).read_text())["files"])
+    return set(json.loads((store_path(out, key) / OWNED).read_text())["files"])
 
 
 def test_a_result_is_regular_files_named_by_its_switch(tmp_path):
@@ -127,12 +127,13 @@ def test_an_interrupted_commit_leaves_a_whole_result_and_the_next_cleans(tmp_pat
 
 def test_a_killed_generation_is_cleaned_by_the_next_bake(tmp_path):
     _publish(tmp_path, {"part.txt": "1"})
-    store = tmp_path / STORE / "scene"
+    store = store_path(tmp_path, "scene")
     orphan, busy = store / "g-0000000000aa", store / "g-0000000000bb"  # busy: exporting
     for folder in (orphan, busy):
         folder.mkdir()
         (folder / "part.0123456789ab.txt").write_text(folder.name)
-    writing = os.open(busy / WRITER_LOCK, os.O_RDWR | os.O_CREAT)
+        (folder / WRITER_LOCK).touch()
+    writing = os.open(busy / WRITER_LOCK, os.O_RDWR)
     fcntl.flock(writing, fcntl.LOCK_EX)  # as its writer holds it while it lives
     try:
         _publish(tmp_path, {"part.txt": "2"})
@@ -143,7 +144,7 @@ def test_a_killed_generation_is_cleaned_by_the_next_bake(tmp_path):
     assert not busy.exists()  # its writer has gone since
 
 
-@pytest.mark.parametrize("planted", [STORE, f"{STORE}/scene"])
+@pytest.mark.parametrize("planted", [STORE, f"{STORE}/bake", f"{STORE}/bake/scene"])
 def test_a_store_that_is_a_link_is_refused_and_never_followed(tmp_path, planted):
     """A folder from elsewhere held .baker/scene -> a victim's folder: the clean-up
     removed the victim's subfolders."""
@@ -153,11 +154,76 @@ def test_a_store_that_is_a_link_is_refused_and_never_followed(tmp_path, planted)
     (victim / "scene" / "projects").mkdir(parents=True)
     (victim / "projects").mkdir()
     out = tmp_path / "out"
-    (out / STORE).mkdir(parents=True) if planted != STORE else out.mkdir()
+    (out / planted).parent.mkdir(parents=True, exist_ok=True)
     (out / planted).symlink_to(victim)
     with pytest.raises(BakerError, match="baker's store is a link or a file"):
         _publish(out, {"part.txt": "1"})
     assert sorted(p.name for p in victim.rglob("*")) == ["projects", "projects", "scene"]
+
+
+def test_a_forged_record_reaches_no_file_but_this_keys_outputs(tmp_path):
+    """Names in owned.json were joined onto OUT unchecked: a record received in a zip
+    naming ../victim/a.txt with its digest deleted it."""
+    import hashlib
+
+    out, victim = tmp_path / "out", tmp_path / "victim.txt"
+    _publish(out, {"part.txt": "1"})
+    victim.write_text("precious")
+    (out / "notes.txt").write_text("mine")
+    record = json.loads((store_path(out, "scene") / OWNED).read_text())
+    for name, path in (("../victim.txt", victim), (str(victim), victim),
+                       ("notes.txt", out / "notes.txt")):
+        record["files"][name] = [{"sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+                                  "size": path.stat().st_size}]
+    (store_path(out, "scene") / OWNED).write_text(json.dumps(record))
+    _publish(out, {"part.txt": "2"})
+    assert victim.read_text() == "precious" and (out / "notes.txt").read_text() == "mine"
+
+
+def test_a_bake_and_a_comparison_of_one_stem_keep_their_own_results(tmp_path):
+    """A scene named demo.compare shared the comparison of demo's store: each bake
+    deleted the other's files."""
+    with Publication(tmp_path, "demo", [r"demo\.compare\.json"], kind="compare") as pub:
+        pub.path("demo.compare.json").write_text("comparison")
+        pub.commit()
+    with Publication(tmp_path, "demo.compare", [r"demo\.compare\.glb"]) as pub:
+        pub.path("demo.compare.glb").write_text("bake")
+        pub.commit()
+    assert _visible(tmp_path) == {"demo.compare.json": "comparison", "demo.compare.glb": "bake"}
+
+
+def test_what_a_commit_cannot_remove_waits_for_the_next(tmp_path, monkeypatch):
+    """An old page in use (or immutable) made a published bake exit 1."""
+    first = _publish(tmp_path, {"part.txt": "1"})
+    real = Path.unlink
+
+    def busy(path, *args, **kwargs):
+        if path.name == first[0]:
+            raise PermissionError(1, "Operation not permitted", str(path))
+        return real(path, *args, **kwargs)
+    monkeypatch.setattr(Path, "unlink", busy)
+    second = _publish(tmp_path, {"part.txt": "2"})
+    assert set(_visible(tmp_path)) == {first[0], second[0], "switch.txt"}
+    monkeypatch.setattr(Path, "unlink", real)
+    third = _publish(tmp_path, {"part.txt": "3"})
+    assert set(_visible(tmp_path)) == {third[0], "switch.txt"}
+
+
+@pytest.mark.parametrize("record", ["folder", "fifo", "leftover"])
+def test_the_record_is_a_file_and_its_temporaries_go(tmp_path, record):
+    from baker.errors import BakerError
+
+    _publish(tmp_path, {"part.txt": "1"})
+    store = store_path(tmp_path, "scene")
+    if record == "leftover":  # killed at the record's rename
+        (store / f".{OWNED}.0badf00d").write_text("{}")
+        _publish(tmp_path, {"part.txt": "2"})
+        assert not list(store.glob(f".{OWNED}.*"))
+        return
+    (store / OWNED).unlink()
+    os.mkdir(store / OWNED) if record == "folder" else os.mkfifo(store / OWNED)
+    with pytest.raises(BakerError, match="baker's record is a link or not a file"):
+        _publish(tmp_path, {"part.txt": "2"})  # refused, not a hang on the pipe
 
 
 def test_outputs_of_earlier_versions_links_are_replaced(tmp_path):
@@ -171,7 +237,7 @@ def test_outputs_of_earlier_versions_links_are_replaced(tmp_path):
     names = _publish(tmp_path, {"part.txt": "new"})
     assert _visible(tmp_path) == {names[0]: "new", "switch.txt": " ".join(["switch", *names])}
     assert not any(p.is_symlink() for p in tmp_path.rglob("*"))
-    assert _generations(tmp_path) == []
+    assert not (tmp_path / STORE / "scene").exists()  # the old store, gone with them
 
 
 def _check_complete(out: Path, stem: str = "demo") -> int:
@@ -190,7 +256,7 @@ def _check_complete(out: Path, stem: str = "demo") -> int:
     visible = {p.name for p in out.iterdir() if not p.name.startswith(".")}
     # pages of a commit killed before its switch may stand beside; they are baker's
     stray = visible - {*pages, f"{stem}.glb", f"{stem}.bake.json"}
-    assert stray <= _owned(out, stem)
+    assert not stray or stray <= _owned(out, stem)
     assert all(p.is_file() and not p.is_symlink() for p in out.iterdir() if p.name in visible)
     return directions
 
