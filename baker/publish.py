@@ -68,6 +68,9 @@ COMMIT_LOCK = ".commit"
 OWNED = "owned.json"
 #: hex digits of a part's content digest in its name
 DIGEST_DIGITS = 12
+#: longest key: its longest output name, <key>.lightmap.<page>.<digest>.exr, must stay
+#: within the 255 bytes file systems allow a name
+MAX_KEY_BYTES = 255 - len(".lightmap.9999.") - DIGEST_DIGITS - len(".exr")
 
 _GENERATION = re.compile(r"g-[0-9a-f]{12}")
 #: the stores' folders under OUT/.baker
@@ -209,6 +212,11 @@ def check_key(key: str, source: str | Path | None = None) -> None:
         raise BakerError(f"{source or repr(key)}: outputs named after it would be hidden "
                          f"files ('{key}.glb'); rename the scene file so that its name does "
                          "not start with '.'")
+    if len(key.encode()) > MAX_KEY_BYTES:
+        raise BakerError(f"{source or repr(key[:40] + '...')}: the name is too long for its "
+                         f"outputs' names (over {MAX_KEY_BYTES} bytes before "
+                         "'.lightmap.<page>.<digest>.exr'; file systems allow 255); rename "
+                         "the scene file")
 
 
 def store_path(out: Path, key: str, kind: str = "bake") -> Path:
@@ -284,9 +292,13 @@ def _refuse_foreign(out_dir, key: str, kind: str, patterns: list[str], locked: b
             finally:
                 os.close(lock)
         what = "a folder" if path.is_dir() and not path.is_symlink() else "a file"
+        # a content-named page without a record: most likely a result copied without .baker
+        copied = "" if store.is_dir() or not re.search(rf"\.[0-9a-f]{{{DIGEST_DIGITS}}}\.",
+                                                       path.name) else (
+            "; a result copied without its .baker folder is no longer known as baker's")
         raise BakerError(f"{path}: {what} baker did not write has the name of an output; "
                          "bake into another folder with -o (baker never replaces files "
-                         "it did not write)")
+                         f"it did not write{copied})")
 
 
 def _check_store(out: Path, key: str, kind: str) -> None:

@@ -181,6 +181,8 @@ BAD_INPUT = [
      "is corrupt"),
     (lambda t: ["compare", "--against-set", "directons=4"],
      "--against-set: unknown key 'directons' (did you mean 'directions'?)"),
+    (lambda t: ["bake", _box_glb(t / f"{'a' * 230}.glb")],
+     "the name is too long for its outputs' names (over 224 bytes"),
     # its stem '.' made the store of its results the store of every scene in OUT
     (lambda t: ["bake", _box_glb(t / "..glb")],
      "..glb: outputs named after it would be hidden files ('..glb'); rename the scene file"),
@@ -349,9 +351,11 @@ def test_outputs_never_replace_files_baker_did_not_write(tmp_path, command, bloc
     proc = run(command, scene, "-o", folder, cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
+    copied = ("; a result copied without its .baker folder is no longer known as baker's"
+              if "0123456789ab" in blocker else "")
     assert lines == [f"baker: error: {folder / blocker}: a file baker did not write has the name "
                      "of an output; bake into another folder with -o (baker never replaces "
-                     "files it did not write)"]
+                     f"files it did not write{copied})"]
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before  # nothing touched
     assert not (folder / blocker).is_symlink()
 
