@@ -271,12 +271,18 @@ def test_killing_a_bake_at_random_moments_never_leaves_a_mix(tmp_path, kills, se
     temp.mkdir()
     env = dict(os.environ, BAKER_CACHE_DIR=str(tmp_path / "cache"), TMPDIR=str(temp))
     cmd = [str(BAKER), "bake", "-o", str(out), "-q", *settings]
-    start = time.perf_counter()
     subprocess.run([*cmd, "--set", "directions=4"], check=True, env=env)
-    duration = time.perf_counter() - start
     assert _check_complete(out) == 4
+    # how long the bakes that are killed take, whole: the cached one and the fresh one
+    durations = []
+    for directions, fresh in ((8, []), (12, ["--no-cache"])):
+        start = time.perf_counter()
+        subprocess.run([*cmd, *fresh, "--set", f"directions={directions}"], check=True, env=env)
+        durations.append(time.perf_counter() - start)
+        assert _check_complete(out) == directions
+    duration = max(durations)
     # moments spread from early in the bake to past its end, in a shuffled order
-    delays = [d * duration for d in (0.2 + 1.4 * (k + random.Random(k).random()) / kills
+    delays = [d * duration for d in (0.2 + 1.8 * (k + random.Random(k).random()) / kills
                                      for k in range(kills))]
     random.Random(7).shuffle(delays)
     seen = set()
