@@ -434,13 +434,15 @@ def _gltf_json(path: Path):
 def _node_name(graph, node: str, geometry: str) -> str:
     """A stable name for a geometry node.
 
-    trimesh gives the second and later primitives of a glTF mesh frames named
-    ``<node>_<6 random hex digits>``; name those ``<node>/<geometry>`` instead,
-    so that a bake's output names do not change from run to run.
+    trimesh gives the primitives of a multi-primitive glTF mesh child frames of
+    the node, named ``<node>_<6 random hex digits>`` (trimesh 5.2.4) or
+    ``<node>_<1, 2, ...>`` (5.2.5); name those ``<node>/<geometry>`` instead, so
+    that a bake's output names do not change from run to run or with trimesh.
     """
     parent = graph.transforms.parents.get(node)
     suffix = node[len(parent) + 1:] if parent and node.startswith(f"{parent}_") else ""
-    if len(suffix) == 6 and all(c in "0123456789abcdef" for c in suffix):
+    if (len(suffix) == 6 and all(c in "0123456789abcdef" for c in suffix)) or (
+            suffix.isdigit() and not suffix.startswith("0")):
         return f"{parent}/{geometry}"
     return str(node)
 
