@@ -178,9 +178,11 @@ SECTIONS: dict[str, type] = {
 KEY_SECTION = {f.name: s for s, cls in SECTIONS.items() for f in dataclasses.fields(cls)}
 
 
-def _suggest(word: str, options) -> str:
+def _suggest(word: str, options, shown: Mapping[str, str] | None = None) -> str:
+    """`` (did you mean 'x'?)`` for the closest of the names ``options``, shown as
+    ``shown`` maps it (default: as it is)."""
     close = difflib.get_close_matches(word, list(options), n=1)
-    return f" (did you mean '{close[0]}'?)" if close else ""
+    return f" (did you mean '{(shown or {}).get(close[0], close[0])}'?)" if close else ""
 
 
 def _describe(meta: dict) -> str:
@@ -267,13 +269,10 @@ def config_from_dict(data: Mapping[str, Any] | None, source: str = "config") -> 
     for name, body in data.items():
         if name not in SECTIONS:
             # a misspelt key at the top level is suggested with its section
-            spelled = {**{f"{KEY_SECTION[k]}.{k}": k for k in KEY_SECTION},
-                       **{section: section for section in SECTIONS}}
-            close = difflib.get_close_matches(str(name), list(spelled.values()), n=1)
+            dotted = {k: f"{section}.{k}" for k, section in KEY_SECTION.items()}
             hint = (f" ('{name}' belongs in section '{KEY_SECTION[name]}')"
                     if name in KEY_SECTION else
-                    f" (did you mean '{next(k for k, v in spelled.items() if v == close[0])}'?)"
-                    if close else "")
+                    _suggest(str(name), [*dotted, *SECTIONS], dotted))
             raise ConfigError(f"{source}: unknown section '{name}'{hint}; "
                               f"sections are {', '.join(SECTIONS)}")
         cls = SECTIONS[name]

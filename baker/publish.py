@@ -110,7 +110,7 @@ class Publication:
         self.out = Path(out_dir)
         self.key = key
         self.kind = kind
-        self.patterns = patterns
+        self.match = _matcher(patterns)
         self.store = store_path(self.out, key, kind)
         self.folder = self.store / f"g-{uuid.uuid4().hex[:12]}"
         self.parts: list[str] = []
@@ -169,11 +169,11 @@ class Publication:
             os.replace(self.folder / name, self.out / name)
         # only plain names of this key's outputs: the record is a file in OUT, and a
         # forged one must not reach any other file
-        match = re.compile("|".join(f"(?:{p})" for p in self.patterns))
         kept = {}  # what could not be removed stays baker's, for the next commit
         for name, entries in owned.items():
             path = self.out / name
-            if (name not in new and match.fullmatch(name) and _plain(name) and path.is_file()
+            if (name not in new and self.match.fullmatch(name) and _plain(name)
+                    and path.is_file()
                     and not path.is_symlink() and _matches(path, entries)
                     and not _remove(path)):
                 kept[name] = entries
@@ -182,10 +182,9 @@ class Publication:
 
     def _clean_leftovers(self) -> None:
         # links published by earlier versions of baker (into .baker/<key>/current/)
-        match = re.compile("|".join(f"(?:{p})" for p in self.patterns))
         legacy = os.path.join(STORE, _legacy_key(self.key, self.kind), "current", "")
         for visible in self.out.iterdir():
-            if visible.is_symlink() and match.fullmatch(visible.name) \
+            if visible.is_symlink() and self.match.fullmatch(visible.name) \
                     and os.readlink(visible).startswith(legacy):
                 _remove(visible)
         old = self.out / STORE / _legacy_key(self.key, self.kind)
@@ -228,6 +227,11 @@ def store_path(out: Path, key: str, kind: str = "bake") -> Path:
 def _legacy_key(key: str, kind: str) -> str:
     """The store name earlier versions of baker used (``.baker/<key>``)."""
     return key if kind == "bake" else f"{key}.{kind}"
+
+
+def _matcher(patterns: list[str]) -> re.Pattern:
+    """One expression matching any of ``patterns`` (use ``fullmatch``)."""
+    return re.compile("|".join(f"(?:{p})" for p in patterns))
 
 
 def _plain(name: str) -> bool:
@@ -279,7 +283,7 @@ def _refuse_foreign(out_dir, key: str, kind: str, patterns: list[str], locked: b
     _check_store(out, key, kind)
     store = store_path(out, key, kind)
     owned = _read_owned(store)
-    match = re.compile("|".join(f"(?:{p})" for p in patterns))
+    match = _matcher(patterns)
     for path in sorted(out.iterdir()):
         if not match.fullmatch(path.name) or _owned(path, key, kind, owned):
             continue

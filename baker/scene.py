@@ -340,7 +340,7 @@ def _rewritten_gltf(path: Path):
 
         for accessor in gltf.accessors:
             if accessor.sparse is not None:
-                dense = _accessor_data(gltf, bytes(blob), accessor)
+                dense = _accessor_data(gltf, blob, accessor)
                 accessor.bufferView, accessor.byteOffset = append(dense), 0
                 accessor.sparse = None
         for mesh in gltf.meshes:
@@ -349,7 +349,7 @@ def _rewritten_gltf(path: Path):
                     if prim.indices is None:
                         order = np.arange(gltf.accessors[prim.attributes.POSITION].count)
                     else:
-                        order = _accessor_data(gltf, bytes(blob),
+                        order = _accessor_data(gltf, blob,
                                                gltf.accessors[prim.indices]).ravel()
                     fan = np.column_stack([np.full(max(0, len(order) - 2), order[:1]),
                                            order[1:-1], order[2:]]).astype("<u4").ravel()
@@ -366,8 +366,9 @@ def _rewritten_gltf(path: Path):
         raise SceneError(f"{path}: cannot read scene ({type(exc).__name__}: {exc})") from None
 
 
-def _accessor_data(gltf, blob: bytes, accessor) -> np.ndarray:
-    """(count, components) array of an accessor of a one-buffer glTF, sparse applied."""
+def _accessor_data(gltf, blob: bytes | bytearray, accessor) -> np.ndarray:
+    """(count, components) array of an accessor of a one-buffer glTF, sparse applied:
+    a copy, so no view of ``blob`` outlives the call (the blob grows afterwards)."""
     dtype = np.dtype(_COMPONENT_DTYPE[accessor.componentType])
     columns = _TYPE_COMPONENTS[accessor.type]
     if accessor.bufferView is None:
