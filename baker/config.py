@@ -41,6 +41,10 @@ def _color(doc=""):
     return {"kind": "color", "doc": doc}
 
 
+def _flag(doc=""):
+    return {"kind": "bool", "doc": doc}
+
+
 class _Checked:
     """Validates every field against its metadata when a section is built, so the
     library refuses exactly what the YAML file and ``--set`` refuse."""
@@ -143,6 +147,14 @@ class OutputOptions(_Checked):
 
     exr_dtype: str = field(default="half", metadata=_choice(
         "half", "float", doc="EXR pixel type"))
+    stitch_seams: bool = field(default=True, metadata=_flag(
+        doc="make the two sides of each chart seam on a smooth surface agree in the pages "
+            "(least squares); the per-texel results and the report's statistics stay as "
+            "baked"))
+    preview: bool = field(default=False, metadata=_flag(
+        doc="also write `<stem>.preview.png` (the scene lit by its lightmap, from a "
+            "three-quarter view) and `<stem>.atlas.png` (the pages with chart outlines and "
+            "a colour bar)"))
 
 
 @dataclass(frozen=True)
@@ -187,6 +199,8 @@ def _suggest(word: str, options, shown: Mapping[str, str] | None = None) -> str:
 
 def _describe(meta: dict) -> str:
     kind = meta["kind"]
+    if kind == "bool":
+        return "true or false"
     if kind == "choice":
         return "one of " + ", ".join(meta["choices"])
     if kind == "color":
@@ -205,6 +219,8 @@ def _describe(meta: dict) -> str:
 def _validate_value(meta: dict, value: Any):
     """Return the value converted to its field type, or None if it is invalid."""
     kind = meta["kind"]
+    if kind == "bool":
+        return value if isinstance(value, bool) else None
     if kind == "choice":
         return value if isinstance(value, str) and value in meta["choices"] else None
     if kind == "color":

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import re
 
+import numpy as np
+
 from . import __version__
 from .publish import Publication, content_pattern
 
@@ -13,7 +15,8 @@ def output_patterns(stem: str) -> list[str]:
     """Regular expressions for every name a bake of ``stem`` writes: ``<stem>.glb``,
     ``<stem>.bake.json`` and ``<stem>.lightmap.<page>.<digest>.exr``, any page count."""
     s = re.escape(stem)
-    return [rf"{s}\.glb", rf"{s}\.bake\.json", content_pattern(rf"{s}\.lightmap\.\d+\.exr")]
+    return [rf"{s}\.glb", rf"{s}\.bake\.json", content_pattern(rf"{s}\.lightmap\.\d+\.exr"),
+            rf"{s}\.preview\.png", rf"{s}\.atlas\.png"]
 
 
 def publication_patterns(stem: str) -> list[str]:
@@ -47,9 +50,33 @@ def write_outputs(result, publication: Publication) -> dict[str, object]:
         exr.append(publication.part(f"{stem}.lightmap.{page}.exr", lambda path: write_exr(
             path, result.pages[page], cfg.output.exr_dtype,
             dict(header, page=page, pages=result.atlas.pages))))
-    pngs = [encode_png(result.page_visibility[p]) for p in range(result.atlas.pages)]
-    write_glb(publication.path(f"{stem}.glb"), result.scene, result.atlas, pngs, exr)
-    return {"exr": exr, "glb": f"{stem}.glb", "report": f"{stem}.bake.json"}
+    # the GLB's occlusion is the sky's times the materials' own (baker.material_occlusion)
+    occlusion = result.page_visibility * result.atlas_pages.get("material_occlusion", 1.0)
+    pngs = [encode_png(occlusion[p]) for p in range(result.atlas.pages)]
+    glb = publication.path(f"{stem}.glb")
+    write_glb(glb, result.scene, result.atlas, pngs, exr)
+    files = {"exr": exr, "glb": f"{stem}.glb", "report": f"{stem}.bake.json"}
+    if cfg.output.preview:
+        files["preview"] = write_previews(glb, lambda name: publication.path(f"{stem}.{name}"))
+    return files
+
+
+def write_previews(glb, path_of) -> list[str]:
+    """Write ``preview.png`` (the GLB from :func:`~baker.preview.framing_camera`, lit
+    by its lightmap) and ``atlas.png`` (:func:`~baker.preview.contact_sheet`) at
+    ``path_of(name)``; returns the names of the files written."""
+    from .images import encode_png
+    from .preview import contact_sheet, framing_camera, lightmap_view, read_lightmapped
+
+    lightmapped = read_lightmapped(glb)
+    view = lightmap_view(lightmapped, framing_camera(*lightmapped.bounds))
+    rgba = np.dstack([np.nan_to_num(view)] * 3 + [~np.isnan(view)])
+    written = []
+    for name, image in (("preview.png", rgba), ("atlas.png", contact_sheet(lightmapped))):
+        path = path_of(name)
+        path.write_bytes(encode_png(image))
+        written.append(path.name)
+    return written
 
 
 def write_report(publication: Publication, report: dict) -> None:

@@ -37,7 +37,8 @@ def write_exr(path: str | Path, rgba: np.ndarray, dtype: str = "half",
 
 
 def read_exr(path: str | Path) -> tuple[np.ndarray, dict[str, object]]:
-    """Read an EXR: (H, W, C) float32 pixels and its ``baker:`` header attributes."""
+    """Read an EXR (or any image OpenImageIO reads): (H, W, C) float32 pixels and its
+    ``baker:`` header attributes."""
     import OpenImageIO as oiio
 
     image = oiio.ImageInput.open(str(path))
@@ -54,8 +55,49 @@ def read_exr(path: str | Path) -> tuple[np.ndarray, dict[str, object]]:
         attributes
 
 
+def decode_image(data: bytes, mime_type: str) -> np.ndarray:
+    """(H, W, C) float32 pixels in [0, 1] of an encoded image (PNG, JPEG, ...), row 0 at
+    the top, values as stored (no transfer curve is undone).
+
+    Raises
+    ------
+    OSError
+        Bytes OpenImageIO cannot decode.
+    """
+    suffix = {"image/png": ".png", "image/jpeg": ".jpg", "image/webp": ".webp"}.get(
+        mime_type, ".png")
+    fd, tmp = tempfile.mkstemp(suffix=suffix)
+    try:
+        os.write(fd, data)
+        os.close(fd)
+        pixels, _ = read_exr(tmp)  # any format OpenImageIO reads, despite the name
+        return pixels
+    finally:
+        os.unlink(tmp)
+
+
+#: the ``Software`` attribute of the PNGs baker writes
+SOFTWARE = "baker"
+
+
+def written_by_baker(path: str | Path) -> bool:
+    """Whether ``path`` is a PNG that :func:`encode_png` made."""
+    import OpenImageIO as oiio
+
+    image = oiio.ImageInput.open(str(path))
+    if image is None:
+        oiio.geterror()  # clear it
+        return False
+    try:
+        return image.format_name() == "png" and \
+            image.spec().get_string_attribute("Software") == SOFTWARE
+    finally:
+        image.close()
+
+
 def encode_png(image: np.ndarray) -> bytes:
-    """8-bit PNG bytes of an (H, W) grey or (H, W, 3) RGB image with values in [0, 1].
+    """8-bit PNG bytes of an (H, W) grey, (H, W, 3) RGB or (H, W, 4) RGBA image with
+    values in [0, 1].
 
     Values are stored linearly (no transfer curve): glTF reads occlusion
     textures as linear data.
@@ -66,6 +108,7 @@ def encode_png(image: np.ndarray) -> bytes:
     if data.ndim == 2:
         data = data[:, :, None]
     spec = oiio.ImageSpec(data.shape[1], data.shape[0], data.shape[2], "uint8")
+    spec.attribute("Software", SOFTWARE)  # how baker knows its own pictures again
     fd, tmp = tempfile.mkstemp(suffix=".png")
     os.close(fd)
     try:
@@ -91,3 +134,35 @@ def _write_plain(path, spec, pixels) -> None:
             raise OSError(f"{path}: {out.geterror()}")
     finally:
         out.close()
+
+
+#: glTF sampler wrap modes
+REPEAT, MIRRORED_REPEAT, CLAMP_TO_EDGE = 10497, 33648, 33071
+
+
+def _wrapped(index: np.ndarray, size: int, mode: int) -> np.ndarray:
+    if mode == REPEAT:
+        return np.mod(index, size)
+    if mode == MIRRORED_REPEAT:
+        period = np.mod(index, 2 * size)
+        return np.where(period < size, period, 2 * size - 1 - period)
+    return np.clip(index, 0, size - 1)
+
+
+def sample_bilinear(image: np.ndarray, uv: np.ndarray, wrap_s: int = CLAMP_TO_EDGE,
+                    wrap_t: int = CLAMP_TO_EDGE) -> np.ndarray:
+    """Bilinear samples of an (H, W) image at (N, 2) UVs, as a GPU samples a texture.
+
+    UVs follow glTF: (0, 0) is the top-left corner of the image, texel
+    centres are at half-integers of ``uv * size``.  ``wrap_s`` and ``wrap_t``
+    are glTF sampler wrap modes (REPEAT, MIRRORED_REPEAT, CLAMP_TO_EDGE).
+    """
+    height, width = image.shape
+    x, y = uv[:, 0] * width - 0.5, uv[:, 1] * height - 0.5
+    x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+    fx, fy = x - x0, y - y0
+    xs = [_wrapped(x0, width, wrap_s), _wrapped(x0 + 1, width, wrap_s)]
+    ys = [_wrapped(y0, height, wrap_t), _wrapped(y0 + 1, height, wrap_t)]
+    top = image[ys[0], xs[0]] * (1 - fx) + image[ys[0], xs[1]] * fx
+    bottom = image[ys[1], xs[0]] * (1 - fx) + image[ys[1], xs[1]] * fx
+    return top * (1 - fy) + bottom * fy

@@ -37,6 +37,7 @@ from .config import BakeConfig, SceneOptions, config_from_dict
 from .errors import BakeCancelled, BakerError
 from .export import output_patterns, publication_patterns, write_outputs, write_report
 from .heightbuffer import HeightBuffer
+from .material_occlusion import has_occlusion_textures
 from .publish import Publication, check_key, refuse_foreign_outputs
 from .raster import Texels
 from .report import bake_report
@@ -46,19 +47,24 @@ from .unwrap import Atlas
 
 @dataclass(frozen=True)
 class Stage:
-    """One step of the bake: ``run(work, advance) -> additions``, when ``applies(config)``."""
+    """One step of the bake: ``run(work, advance) -> additions``, when ``applies(work)``
+    (decided before the first stage, from the scene and the config)."""
 
     name: str
     run: Callable
-    applies: Callable[[BakeConfig], bool] = lambda config: True
+    applies: Callable[["stages.Work"], bool] = lambda work: True
 
 
-def _searches(config: BakeConfig) -> bool:
-    return config.shading.method in ("horizon", "hybrid")
+def _searches(work: "stages.Work") -> bool:
+    return work.config.shading.method in ("horizon", "hybrid")
 
 
-def _traces(config: BakeConfig) -> bool:
-    return config.shading.method in ("embree", "hybrid")
+def _traces(work: "stages.Work") -> bool:
+    return work.config.shading.method in ("embree", "hybrid")
+
+
+def _has_occlusion_textures(work: "stages.Work") -> bool:
+    return has_occlusion_textures(work.scene)
 
 
 #: every stage in order; export is added when the bake has an output folder
@@ -69,7 +75,9 @@ STAGES = (
     Stage("height buffer", stages.height_buffer, _searches),
     Stage("search", stages.search, _searches),
     Stage("rays", stages.trace, _traces),
+    Stage("occlusion textures", stages.occlusion_textures, _has_occlusion_textures),
     Stage("dilate", stages.dilate),
+    Stage("seams", stages.stitch_seams, lambda work: work.config.output.stitch_seams),
 )
 
 
@@ -194,7 +202,7 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
                        cache_dir=None if cache_dir is None else Path(cache_dir),
                        threads=threads, world=world, lo=lo, hi=hi,
                        centre=(lo + hi) / 2)  # all later geometry is relative to this
-    plan = [stage for stage in STAGES if stage.applies(config)]
+    plan = [stage for stage in STAGES if stage.applies(work)]
     count = len(plan) + (out_dir is not None)
     runner = _Runner(progress, cancel, count)
     with _numba_threads(threads):

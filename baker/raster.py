@@ -36,6 +36,9 @@ class Texels:
         Unit geometric normal of the sampled triangle.
     face : (N,) int64
         Index of the sampled triangle in the concatenated face list.
+    barycentric : (N, 3) float64
+        The sample's weights of the triangle's corners (position and normal
+        are interpolated with them).
     centre_inside : (N,) bool
         True where the texel centre lies inside the triangle (False: a
         partly covered texel whose sample was clamped into the triangle).
@@ -50,6 +53,7 @@ class Texels:
     normal: np.ndarray
     face_normal: np.ndarray
     face: np.ndarray
+    barycentric: np.ndarray
     centre_inside: np.ndarray
     degenerate_faces: int
 
@@ -93,7 +97,7 @@ def rasterise_atlas(uv: np.ndarray, face_page: np.ndarray, corners: np.ndarray,
     normal[flat] = face_normal[flat]
     return Texels(page=page.astype(np.int32), x=x.astype(np.int32), y=y.astype(np.int32),
                   position=position, normal=normal, face_normal=face_normal, face=face,
-                  centre_inside=dist[page, y, x] == 0.0, degenerate_faces=int(degenerate))
+                  barycentric=w, centre_inside=dist[page, y, x] == 0.0, degenerate_faces=int(degenerate))
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -44,8 +44,9 @@ def bake_report(result, work, seconds: dict[str, float], files: dict | None = No
                   "cache_problem": atlas.cache_problem,
                   "texels_per_unit_achieved": work.texel_density},
         "paths": _paths(work.paths, seconds),
+        "seams": dict(work.seams),
         "skipped_meshes": list(scene.skipped_meshes),
-        "notes": list(scene.notes),
+        "notes": list(scene.notes) + list(work.notes),
     }
     for name, values in result.channels.items():
         report[name] = _stats(values)

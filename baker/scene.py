@@ -17,6 +17,7 @@ import numpy as np
 
 from .config import SceneOptions
 from .errors import SceneError
+from .gltf_document import GltfDocument, read_document
 
 #: file suffixes that :func:`load_scene` reads
 SCENE_SUFFIXES = (".glb", ".gltf", ".obj", ".ply")
@@ -24,6 +25,33 @@ SCENE_SUFFIXES = (".glb", ".gltf", ".obj", ".ply")
 #: rotation taking a y-up frame to the internal z-up frame (x, y, z) -> (x, -z, y)
 Y_UP_TO_Z_UP = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
 _AXIS_TO_Z_UP = {"y": Y_UP_TO_Z_UP, "z": np.eye(4)}
+
+
+@dataclass
+class SourcePlacement:
+    """Where a glTF instance came from in its document, to write it back.
+
+    Attributes
+    ----------
+    node, mesh : int
+        Indices of the node and of the mesh it places.
+    primitives : tuple of int
+        The mesh's primitives baked (those holding triangles), in order.
+    vertex_start, face_start : (P + 1,) int64
+        Where each of those primitives' vertices and faces start in the
+        instance's arrays: vertex ``v`` of primitive ``p`` is vertex
+        ``v - vertex_start[p]`` of its accessors.
+    mirrored : bool
+        The node mirrors (negative determinant): the instance's triangles are
+        wound the other way from the file's.
+    """
+
+    node: int
+    mesh: int
+    primitives: tuple
+    vertex_start: np.ndarray
+    face_start: np.ndarray
+    mirrored: bool
 
 
 @dataclass
@@ -47,6 +75,8 @@ class MeshInstance:
         The file's first texture coordinates (glTF convention, v down).
     to_world : (4, 4) float64
         Mesh-local to internal world (z up, metres).
+    source : SourcePlacement or None
+        The node and primitives of a glTF document it was read from.
     """
 
     name: str
@@ -56,6 +86,7 @@ class MeshInstance:
     to_world: np.ndarray
     normals: np.ndarray | None = None
     uv0: np.ndarray | None = None
+    source: SourcePlacement | None = None
 
     def world_vertices(self) -> np.ndarray:
         """(V, 3) float64 vertex positions in the internal world frame."""
@@ -91,6 +122,9 @@ class Scene:
     read_with : SceneOptions or None
         The up axis and scale the file was read with (None: built in memory,
         already z up in metres).
+    document : GltfDocument or None
+        The glTF document the scene was read from, written back whole with
+        the lightmap added; None for other formats and built scenes.
     """
 
     instances: list[MeshInstance]
@@ -99,6 +133,7 @@ class Scene:
     skipped_meshes: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     read_with: SceneOptions | None = None
+    document: GltfDocument | None = None
 
     def transformed(self, matrix: np.ndarray) -> "Scene":
         """The scene with every instance moved by a (4, 4) world-frame transform."""
@@ -133,12 +168,9 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
 
     Notes
     -----
-    glTF is read by trimesh after a check of the document
-    (:func:`_read_gltf_document`): sparse accessors are applied and triangle
-    fans turned into triangles first, which trimesh would ignore or drop.
+    glTF is read by baker's own reader (:func:`_load_gltf`), which keeps the
+    document for the output; OBJ and PLY by trimesh.
     """
-    import trimesh  # deferred: trimesh is slow to import and only needed here
-
     options = SceneOptions(up_axis=up_axis, scale=scale)  # raises ConfigError when invalid
     path = Path(path)
     if path.is_dir():
@@ -150,14 +182,12 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
     if path.suffix.lower() not in SCENE_SUFFIXES:
         raise SceneError(f"{path}: unsupported scene format '{path.suffix}'; "
                          f"use one of {', '.join(SCENE_SUFFIXES)}")
-    source, notes = str(path), []
     if path.suffix.lower() in (".gltf", ".glb"):
-        source, notes = _read_gltf_document(path)
+        return _load_gltf(path, options)
+    import trimesh  # deferred: trimesh is slow to import and only needed here
+
     try:
-        loaded = trimesh.load(source, force="scene", process=False,
-                              **({} if isinstance(source, str) else {
-                                  "file_type": "glb",
-                                  "resolver": trimesh.resolvers.FilePathResolver(path.parent)}))
+        loaded = trimesh.load(str(path), force="scene", process=False)
     except ImportError:
         # trimesh reaches for an optional text-encoding detector when a text format
         # (OBJ, ASCII PLY) will not decode: the file is binary junk or corrupt
@@ -166,7 +196,7 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
     except Exception as exc:  # trimesh raises many types for corrupt files
         raise SceneError(f"{path}: cannot read scene ({_read_failure(path, exc)})") from None
 
-    frame = _AXIS_TO_Z_UP[options.up_axis] @ np.diag([options.scale] * 3 + [1.0])
+    frame = _frame(options)
     instances, skipped, used = [], [], set()
     for node in loaded.graph.nodes_geometry:
         transform, geometry_name = loaded.graph[node]
@@ -182,40 +212,47 @@ def load_scene(path: str | Path, up_axis: str = "y", scale: float = 1.0) -> Scen
             raise SceneError(f"{path}: mesh '{geometry_name}' has vertices or triangles that "
                              "are not triples (a line with too few numbers); the file is "
                              "corrupt: re-export it")
-        if faces.min() < 0 or faces.max() >= len(vertices):
-            raise SceneError(f"{path}: mesh '{geometry_name}' has a triangle index "
-                             f"{int(faces.max() if faces.max() >= len(vertices) else faces.min())}"
-                             f" outside its {len(vertices)} vertices; the file is corrupt: "
-                             "re-export it")
-        if not np.isfinite(vertices).all():
-            raise SceneError(f"{path}: mesh '{geometry_name}' has non-finite vertex "
-                             "coordinates (NaN or inf); fix or remove them in the source")
         # trimesh computes smooth normals on demand; only trust normals the file carried
         # (they are then in the cache before anyone asks), else shade flat.
         has_normals = "vertex_normals" in mesh._cache.cache
         uv = getattr(mesh.visual, "uv", None)
-        name = _unique(_node_name(loaded.graph, node, geometry_name), used)
-        to_world = frame @ np.asarray(transform, dtype=np.float64)
-        if np.linalg.det(to_world[:3, :3]) < 0:
-            # a mirroring node turns its triangles clockwise (glTF 2.0, 3.7.2.1): wind them
-            # back, so face normals point out as in the file
-            faces = faces[:, ::-1].copy()
-        instances.append(MeshInstance(
-            name=name,
-            mesh_name=str(geometry_name),
-            vertices=vertices,
-            faces=faces,
-            to_world=to_world,
+        instances.append(_instance(
+            path, name=_unique(_node_name(loaded.graph, node, geometry_name), used),
+            mesh_name=str(geometry_name), vertices=vertices, faces=faces,
+            to_world=frame @ np.asarray(transform, dtype=np.float64),
             normals=np.asarray(mesh.vertex_normals, dtype=np.float64) if has_normals else None,
             # trimesh flips v on load; store glTF's convention (v down)
             uv0=None if uv is None or len(uv) != len(vertices)
-            else np.column_stack([uv[:, 0], 1.0 - uv[:, 1]]).astype(np.float64),
-        ))
+            else np.column_stack([uv[:, 0], 1.0 - uv[:, 1]]).astype(np.float64)))
     if not instances:
         raise SceneError(f"{path}: the scene has no triangles to bake")
-    return Scene(instances=instances, name=path.stem,
-                 output_frame=np.linalg.inv(Y_UP_TO_Z_UP), skipped_meshes=skipped,
-                 notes=notes, read_with=options)
+    return Scene(instances=instances, name=path.stem, skipped_meshes=skipped,
+                 read_with=options)
+
+
+def _frame(options: SceneOptions) -> np.ndarray:
+    """(4, 4) file frame (its up axis, its unit) to the internal world frame."""
+    return _AXIS_TO_Z_UP[options.up_axis] @ np.diag([options.scale] * 3 + [1.0])
+
+
+def _instance(path: Path, name: str, mesh_name: str, vertices: np.ndarray, faces: np.ndarray,
+              to_world: np.ndarray, **fields) -> MeshInstance:
+    """A checked :class:`MeshInstance`: indices inside the vertices, finite coordinates,
+    and a mirroring node's triangles wound back counter-clockwise in the world."""
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
+        raise SceneError(f"{path}: mesh '{mesh_name}' has a triangle index "
+                         f"{int(faces.max() if faces.max() >= len(vertices) else faces.min())}"
+                         f" outside its {len(vertices)} vertices; the file is corrupt: "
+                         "re-export it")
+    if not np.isfinite(vertices).all():
+        raise SceneError(f"{path}: mesh '{mesh_name}' has non-finite vertex "
+                         "coordinates (NaN or inf); fix or remove them in the source")
+    if np.linalg.det(to_world[:3, :3]) < 0:
+        # a mirroring node turns its triangles clockwise (glTF 2.0, 3.7.2.1): wind them
+        # back, so face normals point out as in the file
+        faces = faces[:, ::-1].copy()
+    return MeshInstance(name=name, mesh_name=mesh_name, vertices=vertices, faces=faces,
+                        to_world=to_world, **fields)
 
 
 #: prefixes of glTF extensions a file may require that change no geometry
@@ -236,28 +273,193 @@ _TRIANGLES, _TRIANGLE_FAN = 4, 6
 _SURFACE_MODES = (4, 5, 6)
 _MODE_NAMES = {0: "POINTS", 1: "LINES", 2: "LINE_LOOP", 3: "LINE_STRIP"}
 
-#: numpy dtype and components of glTF accessors
-_COMPONENT_DTYPE = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
-_TYPE_COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9,
-                    "MAT4": 16}
 
+def _load_gltf(path: Path, options: SceneOptions) -> Scene:
+    """Read a glTF/GLB with baker's own reader, keeping the document to write it back.
 
-def _read_gltf_document(path: Path):
-    """Check a glTF's document before trimesh reads it; returns (source, notes).
-
-    ``source`` is the path, or the file rewritten as GLB bytes (a
-    ``BytesIO``) where trimesh would misread it: sparse accessors applied
-    (trimesh ignores them: a tower's sparse top stayed where the base put
-    it) and triangle fans turned into triangle lists (trimesh drops them).
-    ``notes`` says what is baked other than the file has it.
+    Each node of the default scene that places a mesh is one instance: the
+    triangles of all its primitives (triangle lists, strips and fans; sparse
+    accessors applied), their vertices one primitive after another.
     """
-    document = _gltf_json(path)
-    if not isinstance(document, dict):
-        return str(path), []  # trimesh reports the file as it finds it
-    _check_required_extensions(path, document)
-    meshes, accessors = _entries(document, "meshes"), _entries(document, "accessors")
-    notes, rewrite = [], False
-    for n, node in enumerate(_entries(document, "nodes")):
+    try:
+        return _gltf_scene(path, options)
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read scene ({exc.strerror or exc})") from None
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError,
+            MemoryError) as exc:  # a property of the wrong type or size anywhere
+        raise SceneError(f"{path}: cannot read scene ({_what(exc)}); the file is corrupt: "
+                         "re-export it") from None
+
+
+def _gltf_scene(path: Path, options: SceneOptions) -> Scene:
+    document = read_document(path)
+    _check_required_extensions(path, document.json)
+    notes = _check_references(path, document) + document.notes
+    frame = _frame(options)
+    meshes = _entries(document.json, "meshes")
+    instances, skipped, used = [], [], set()
+    for node, matrix in _placed_nodes(path, document.json):
+        m = document.json["nodes"][node]["mesh"]
+        try:
+            parts = _mesh_triangles(document, meshes[m])
+        except (SceneError, KeyError, TypeError, ValueError, IndexError) as exc:
+            raise SceneError(f"{path}: mesh '{_name(meshes[m], m)}' cannot be read ("
+                             f"{_what(exc)}); the file is corrupt: re-export it") from None
+        if not parts:
+            skipped.append(_name(meshes[m], m))
+            continue
+        vertex_start = np.cumsum([0] + [len(p["vertices"]) for p in parts])
+        face_start = np.cumsum([0] + [len(p["faces"]) for p in parts])
+        faces = np.concatenate([p["faces"] + v for p, v in zip(parts, vertex_start)])
+        normals = None
+        if any(p["normals"] is not None for p in parts):
+            # a primitive without normals of its own is shaded flat (zeros: the face normal)
+            normals = np.concatenate([np.zeros((len(p["vertices"]), 3)) if p["normals"] is None
+                                      else p["normals"] for p in parts])
+        uv0 = None
+        if all(p["uv0"] is not None for p in parts):
+            uv0 = np.concatenate([p["uv0"] for p in parts])
+        node_entry = document.json["nodes"][node]
+        name = node_entry.get("name") if isinstance(node_entry.get("name"), str) \
+            and node_entry.get("name") else _name(meshes[m], m)
+        to_world = frame @ matrix
+        instances.append(_instance(
+            path, name=_unique(name, used), mesh_name=_name(meshes[m], m),
+            vertices=np.concatenate([p["vertices"] for p in parts]), faces=faces,
+            to_world=to_world, normals=normals, uv0=uv0,
+            source=SourcePlacement(node=node, mesh=m,
+                                   primitives=tuple(p["primitive"] for p in parts),
+                                   vertex_start=vertex_start, face_start=face_start,
+                                   mirrored=bool(np.linalg.det(to_world[:3, :3]) < 0))))
+    if not instances:
+        raise SceneError(f"{path}: the scene has no triangles to bake")
+    return Scene(instances=instances, name=path.stem, skipped_meshes=skipped, notes=notes,
+                 read_with=options, document=document)
+
+
+def _what(exc: Exception) -> str:
+    if isinstance(exc, KeyError):
+        return f"a required property {exc} is missing"
+    return str(exc) or type(exc).__name__
+
+
+def _placed_nodes(path: Path, document: dict):
+    """(node index, (4, 4) node-to-file matrix) of every node of the default scene that
+    places a mesh, depth first in the file's order."""
+    nodes = _entries(document, "nodes")
+    scenes = _entries(document, "scenes")
+    if scenes:
+        chosen = document.get("scene", 0)
+        if not (type(chosen) is int and 0 <= chosen < len(scenes)):
+            raise SceneError(f"{path}: the default scene {chosen!r} does not exist; the file "
+                             "is corrupt: re-export it")
+        roots = scenes[chosen].get("nodes", [])
+    else:  # no scenes: every node that is no other's child
+        children = {c for n in nodes for c in (n.get("children") or [])
+                    if isinstance(c, int)}
+        roots = [n for n in range(len(nodes)) if n not in children]
+    placed, seen = [], set()
+    stack = [(r, np.eye(4)) for r in reversed(roots if isinstance(roots, list) else [])]
+    while stack:
+        n, parent = stack.pop()
+        if not (type(n) is int and 0 <= n < len(nodes)):
+            raise SceneError(f"{path}: a scene or node names node {n!r}, but the file has "
+                             f"{len(nodes)}; the file is corrupt: re-export it")
+        if n in seen:
+            raise SceneError(f"{path}: node '{_name(nodes[n], n)}' is reached twice (a cycle "
+                             "or two parents); the file is corrupt: re-export it")
+        seen.add(n)
+        matrix = parent @ _node_matrix(path, nodes[n], n)
+        if nodes[n].get("mesh") is not None:
+            placed.append((n, matrix))
+        children = nodes[n].get("children") or []
+        stack.extend((c, matrix) for c in reversed(children if isinstance(children, list)
+                                                   else []))
+    return placed
+
+
+def _node_matrix(path: Path, node: dict, index: int) -> np.ndarray:
+    """(4, 4) local transform of a glTF node: its ``matrix`` (column-major) or T R S."""
+    try:
+        if "matrix" in node:
+            matrix = np.array(node["matrix"], dtype=np.float64).reshape(4, 4).T
+        else:
+            t = np.array(node.get("translation", [0, 0, 0]), dtype=np.float64).reshape(3)
+            x, y, z, w = np.array(node.get("rotation", [0, 0, 0, 1]),
+                                  dtype=np.float64).reshape(4)
+            scale = np.array(node.get("scale", [1, 1, 1]), dtype=np.float64).reshape(3)
+            rotation = np.array([
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+            matrix = np.eye(4)
+            matrix[:3, :3] = rotation * scale
+            matrix[:3, 3] = t
+    except (TypeError, ValueError):
+        raise SceneError(f"{path}: node '{_name(node, index)}' has a transform that is not "
+                         "numbers of the right count; the file is corrupt: re-export it") \
+            from None
+    if not np.isfinite(matrix).all():
+        raise SceneError(f"{path}: node '{_name(node, index)}' has a non-finite transform; "
+                         "fix it in the source")
+    return matrix
+
+
+def _mesh_triangles(document: GltfDocument, mesh: dict) -> list[dict]:
+    """The surface primitives of a mesh that hold triangles, each as a dict: its index
+    (``primitive``), ``vertices`` (V, 3), ``faces`` (F, 3) into them, ``normals`` and
+    ``uv0`` (or None)."""
+    parts = []
+    for k, prim in enumerate(_entries(mesh, "primitives")):
+        mode = prim.get("mode", _TRIANGLES)
+        if not (type(mode) is int and mode in _SURFACE_MODES):
+            continue
+        attributes = prim["attributes"]
+        vertices = document.floats(attributes["POSITION"])
+        if vertices.shape[1] != 3:
+            raise SceneError("its POSITION is not VEC3")
+        order = np.arange(len(vertices)) if prim.get("indices") is None \
+            else document.accessor(prim["indices"]).ravel().astype(np.int64)
+        faces = _triangles(order, mode)
+        if len(faces) == 0:
+            continue
+        normals = uv0 = None
+        if attributes.get("NORMAL") is not None:
+            normals = document.floats(attributes["NORMAL"])
+        if attributes.get("TEXCOORD_0") is not None:
+            uv0 = document.floats(attributes["TEXCOORD_0"])
+        if normals is not None and normals.shape != vertices.shape:
+            raise SceneError("its NORMAL does not match its POSITION")
+        if uv0 is not None and uv0.shape != (len(vertices), 2):
+            raise SceneError("its TEXCOORD_0 does not match its POSITION")
+        parts.append({"primitive": k, "vertices": vertices, "faces": faces,
+                      "normals": normals, "uv0": uv0})
+    return parts
+
+
+def _triangles(order: np.ndarray, mode: int) -> np.ndarray:
+    """(F, 3) triangles of a primitive's vertex order (glTF 2.0, 3.7.2.1)."""
+    if mode == _TRIANGLES:
+        if len(order) % 3:
+            raise SceneError(f"its {len(order)} indices are not whole triangles")
+        return order.reshape(-1, 3)
+    n = max(0, len(order) - 2)
+    i = np.arange(n)
+    if mode == _TRIANGLE_FAN:  # (v0, v(i+1), v(i+2)): glTF's (v(i+1), v(i+2), v0) turned
+        return np.column_stack([np.full(n, order[0]), order[i + 1], order[i + 2]]) \
+            if n else np.zeros((0, 3), np.int64)
+    # strip: every other triangle swaps its first two corners to keep the winding
+    return np.column_stack([order[i + i % 2], order[i + 1 - i % 2], order[i + 2]])
+
+
+def _check_references(path: Path, document: GltfDocument) -> list[str]:
+    """Refuse nodes naming missing meshes and primitives naming missing accessors;
+    returns notes on what is baked other than the file has it (skins, morph targets,
+    points and lines left out)."""
+    meshes = _entries(document.json, "meshes")
+    accessors = _entries(document.json, "accessors")
+    notes = []
+    for n, node in enumerate(_entries(document.json, "nodes")):
         mesh = node.get("mesh")
         if mesh is not None and not (type(mesh) is int and 0 <= mesh < len(meshes)):
             raise SceneError(f"{path}: node '{_name(node, n)}' names mesh {mesh!r}, but the "
@@ -278,12 +480,8 @@ def _read_gltf_document(path: Path):
                     raise SceneError(f"{path}: mesh '{_name(mesh, m)}' names accessor "
                                      f"{index!r}, but the file has {len(accessors)}; the file "
                                      "is corrupt: re-export it")
-                if index is not None and "sparse" in accessors[index]:
-                    rewrite = True
             mode = prim.get("mode", _TRIANGLES)
-            if type(mode) is int and mode == _TRIANGLE_FAN:
-                rewrite = True
-            elif not (type(mode) is int and mode in _SURFACE_MODES):
+            if not (type(mode) is int and mode in _SURFACE_MODES):
                 label = _MODE_NAMES.get(mode, f"mode {mode!r}") if type(mode) is int \
                     else f"mode {mode!r}"
                 dropped[label] = dropped.get(label, 0) + 1
@@ -293,7 +491,7 @@ def _read_gltf_document(path: Path):
         if any(p.get("targets") for p in primitives):
             notes.append(f"mesh '{_name(mesh, m)}' has morph targets: baked in its base "
                          "shape, without their weights")
-    return (_rewritten_gltf(path) if rewrite else str(path)), notes
+    return notes
 
 
 def _read_failure(path: Path, exc: Exception) -> str:
@@ -319,85 +517,6 @@ def _name(entry: dict, index: int) -> str:
     return name if isinstance(name, str) and name else str(index)
 
 
-def _rewritten_gltf(path: Path):
-    """The glTF as GLB bytes with its sparse accessors applied and its triangle fans
-    made triangle lists, for trimesh to read."""
-    import io
-
-    import pygltflib
-
-    try:
-        gltf = pygltflib.GLTF2().load(str(path))
-        gltf.convert_buffers(pygltflib.BufferFormat.BINARYBLOB)
-        blob = bytearray(gltf.binary_blob() or b"")
-
-        def append(array: np.ndarray) -> int:
-            blob.extend(b"\0" * (-len(blob) % 4))
-            gltf.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob),
-                                                         byteLength=array.nbytes))
-            blob.extend(array.tobytes())
-            return len(gltf.bufferViews) - 1
-
-        for accessor in gltf.accessors:
-            if accessor.sparse is not None:
-                dense = _accessor_data(gltf, blob, accessor)
-                accessor.bufferView, accessor.byteOffset = append(dense), 0
-                accessor.sparse = None
-        for mesh in gltf.meshes:
-            for prim in mesh.primitives:
-                if prim.mode == _TRIANGLE_FAN:
-                    if prim.indices is None:
-                        order = np.arange(gltf.accessors[prim.attributes.POSITION].count)
-                    else:
-                        order = _accessor_data(gltf, blob,
-                                               gltf.accessors[prim.indices]).ravel()
-                    fan = np.column_stack([np.full(max(0, len(order) - 2), order[:1]),
-                                           order[1:-1], order[2:]]).astype("<u4").ravel()
-                    gltf.accessors.append(pygltflib.Accessor(
-                        bufferView=append(fan), componentType=5125, count=len(fan),
-                        type="SCALAR"))
-                    prim.indices, prim.mode = len(gltf.accessors) - 1, _TRIANGLES
-        gltf.buffers = [pygltflib.Buffer(byteLength=len(blob))]
-        gltf.set_binary_blob(bytes(blob))
-        return io.BytesIO(b"".join(gltf.save_to_bytes()))
-    except SceneError:
-        raise
-    except Exception as exc:  # pygltflib and numpy raise many types for corrupt files
-        raise SceneError(f"{path}: cannot read scene ({type(exc).__name__}: {exc})") from None
-
-
-def _accessor_data(gltf, blob: bytes | bytearray, accessor) -> np.ndarray:
-    """(count, components) array of an accessor of a one-buffer glTF, sparse applied:
-    a copy, so no view of ``blob`` outlives the call (the blob grows afterwards)."""
-    dtype = np.dtype(_COMPONENT_DTYPE[accessor.componentType])
-    columns = _TYPE_COMPONENTS[accessor.type]
-    if accessor.bufferView is None:
-        data = np.zeros((accessor.count, columns), dtype)
-    else:
-        view = gltf.bufferViews[accessor.bufferView]
-        start = (view.byteOffset or 0) + (accessor.byteOffset or 0)
-        stride = view.byteStride or dtype.itemsize * columns
-        rows = np.lib.stride_tricks.as_strided(
-            np.frombuffer(blob, np.uint8, count=(accessor.count - 1) * stride
-                          + dtype.itemsize * columns, offset=start),
-            (accessor.count, dtype.itemsize * columns), (stride, 1))
-        data = np.ascontiguousarray(rows).view(dtype).reshape(accessor.count, columns).copy()
-    sparse = accessor.sparse
-    if sparse is not None and sparse.count:
-        where = sparse.indices
-        view = gltf.bufferViews[where.bufferView]
-        index = np.frombuffer(blob, np.dtype(_COMPONENT_DTYPE[where.componentType]),
-                              count=sparse.count,
-                              offset=(view.byteOffset or 0) + (where.byteOffset or 0))
-        view = gltf.bufferViews[sparse.values.bufferView]
-        values = np.frombuffer(blob, dtype, count=sparse.count * columns,
-                               offset=(view.byteOffset or 0) + (sparse.values.byteOffset or 0))
-        if index.max() >= accessor.count:
-            raise SceneError("a sparse accessor's index is past its count")
-        data[index.astype(np.int64)] = values.reshape(sparse.count, columns)
-    return data
-
-
 def _check_required_extensions(path: Path, document: dict) -> None:
     """Refuse a glTF whose ``extensionsRequired`` names one that changes geometry and
     that baker cannot decode: it would bake wrong, not fail."""
@@ -409,27 +528,6 @@ def _check_required_extensions(path: Path, document: dict) -> None:
             what = _UNREAD.get(name, "an extension baker does not know")
             raise SceneError(f"{path}: requires the glTF extension {name} ({what}), which "
                              "baker cannot read; export the scene without it")
-
-
-def _gltf_json(path: Path):
-    """The JSON document of a .gltf or .glb, or None where it cannot be read (trimesh
-    then reports the file as it finds it)."""
-    import json
-    import struct
-
-    try:
-        with open(path, "rb") as fh:
-            if path.suffix.lower() == ".gltf":
-                return json.loads(fh.read())
-            header = fh.read(20)
-            if len(header) < 20 or header[:4] != b"glTF":
-                return None
-            length, kind = struct.unpack("<II", header[12:20])
-            if kind != 0x4E4F534A or length > path.stat().st_size:  # "JSON"
-                return None
-            return json.loads(fh.read(length))
-    except (OSError, ValueError):
-        return None
 
 
 def _node_name(graph, node: str, geometry: str) -> str:

@@ -18,10 +18,12 @@ from .errors import BakerError
 from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
 from .horizon import (NEAR_FIELD_CELLS, NEAR_FIELD_MIN_CELLS, receiver_points,
                       texel_sky_visibility)
+from .material_occlusion import material_occlusion
 from .raster import Texels, rasterise_atlas
 from .rays import RayScene, surface_epsilon
 from .raysky import ray_sky_visibility
 from .scene import Scene
+from .seams import seam_samples, seam_step, stitch
 from .unwrap import Atlas, unwrap
 
 #: empty cells kept around the scene in the height buffer (more than any receiver offset)
@@ -73,6 +75,10 @@ class Work:
     paths: dict[str, dict] = field(default_factory=dict)
     #: dilated atlas pages: "lightmap" (P, H, W, 4) RGBA and one (P, H, W) per channel
     pages: dict[str, np.ndarray] = field(default_factory=dict)
+    #: what a stage could not do as the scene asked, one line each, for the report
+    notes: list[str] = field(default_factory=list)
+    #: the seams stitched: edges, samples, mean step before and after
+    seams: dict = field(default_factory=dict)
 
 
 def unwrap_atlas(work: Work, advance) -> dict:
@@ -218,6 +224,20 @@ def trace(work: Work, advance) -> dict:
     return {"paths": {**work.paths, "rays": path}}
 
 
+def occlusion_textures(work: Work, advance) -> dict:
+    """Adds the ``material_occlusion`` channel: each texel's own material occlusion
+    texture, sampled at its point (:mod:`baker.material_occlusion`); the GLB's
+    lightmap PNG is the visibility times it."""
+    texels = work.texels
+    instance = work.face_instance[texels.face]
+    first_face = np.cumsum([0] + [len(uv.faces) for uv in work.atlas.meshes])
+    values, notes = material_occlusion(
+        work.scene, instance, texels.face - first_face[instance],
+        texels.barycentric)
+    return {"channels": {**work.channels, "material_occlusion": values},
+            "notes": work.notes + notes}
+
+
 def dilate(work: Work, advance) -> dict:
     """Adds ``pages``: the channels on atlas pages, dilated into the padding and over
     texels inside geometry (which then take the dilated value)."""
@@ -244,6 +264,27 @@ def dilate(work: Work, advance) -> dict:
     lightmap[..., 3] = 0.0
     lightmap[where + (3,)] = 1.0  # A = coverage
     return {"pages": {"lightmap": lightmap, **pages}}
+
+
+def stitch_seams(work: Work, advance) -> dict:
+    """Stitches the chart seams of smooth surfaces on every page (:mod:`baker.seams`):
+    replaces ``pages`` and adds ``seams``, the step across them before and after."""
+    atlas, pages = work.atlas, work.pages
+    samples = seam_samples(work.scene.instances, atlas.meshes, atlas.width, atlas.height)
+    names = [n for n in pages if n != "lightmap"]
+    flat = np.concatenate([pages["lightmap"][..., :3].reshape(-1, 3)]
+                          + [pages[n].reshape(-1, 1) for n in names], axis=1)
+    visibility = 3 + names.index("visibility")
+    before = seam_step(flat[:, visibility], samples)
+    flat = stitch(flat, samples).astype(np.float32)
+    lightmap = pages["lightmap"].copy()
+    lightmap[..., :3] = flat[:, :3].reshape(lightmap.shape[:-1] + (3,))
+    stitched = {"lightmap": lightmap, **{n: flat[:, 3 + c].reshape(pages[n].shape)
+                                         for c, n in enumerate(names)}}
+    return {"pages": stitched,
+            "seams": {"edges": samples.edges, "samples": len(samples),
+                      "step_before": before,
+                      "step_after": seam_step(flat[:, visibility], samples)}}
 
 
 def check_memory(scene: Scene, world: list[np.ndarray], lo: np.ndarray, hi: np.ndarray,

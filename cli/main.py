@@ -1,8 +1,10 @@
 """The ``baker`` command line.
 
-    baker bake [SCENE] -o OUT [--config FILE] [--set KEY=VALUE ...]
+    baker bake [SCENE] -o OUT [--config FILE] [--set KEY=VALUE ...] [--preview]
     baker compare [SCENE] -o OUT [--config FILE] [--set ...] [--against-config FILE]
                   [--against-set KEY=VALUE ...]
+    baker preview [SCENE_OR_GLB] -o VIEW.png [--atlas SHEET.png] [--size WxH]
+                  [--azimuth DEG] [--elevation DEG] [--config FILE] [--set ...]
 
 User mistakes print one line, ``baker: error: ...``, and exit 2; Ctrl-C
 exits 130.  Everything the core needs is validated here, at the edge.
@@ -17,6 +19,7 @@ import signal
 import sys
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from baker.config import BakeConfig, apply_overrides, config_from_dict
@@ -55,6 +58,23 @@ def _parser() -> argparse.ArgumentParser:
                              help="override a setting, e.g. --set directions=64 (repeatable)")
         command.add_argument("--no-cache", action="store_true", help="do not reuse cached unwraps")
         command.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    bake.add_argument("--preview", action="store_true",
+                      help="also write <stem>.preview.png and <stem>.atlas.png (output.preview)")
+    preview = sub.add_parser("preview", help="picture a baked GLB lit by its lightmap (a "
+                                             "scene without one is baked first, in memory)")
+    preview.add_argument("scene", nargs="?", help="a GLB baker wrote, or a scene to bake "
+                                                  "(default: built-in demo)")
+    preview.add_argument("-o", "--out", required=True, help="the picture (.png)")
+    preview.add_argument("--atlas", help="also write the atlas contact sheet here (.png)")
+    preview.add_argument("--size", default="640x480", help="picture size WxH (640x480)")
+    preview.add_argument("--azimuth", type=float, default=35.0,
+                         help="camera direction about the up axis, degrees (35)")
+    preview.add_argument("--elevation", type=float, default=30.0,
+                         help="camera height above the horizon, degrees (30)")
+    preview.add_argument("--config", help="YAML configuration of the bake, if one is needed")
+    preview.add_argument("--set", dest="overrides", action="append", default=[],
+                         metavar="KEY=VALUE", help="override a setting of that bake")
+    preview.add_argument("--no-cache", action="store_true", help="do not reuse cached unwraps")
     compare.add_argument("--against-config", help="YAML file of the second bake instead of "
                                                   "--config (--set still applies to both)")
     compare.add_argument("--against-set", dest="against_overrides", action="append", default=[],
@@ -215,7 +235,7 @@ def _warn(report: dict, config: BakeConfig) -> None:
 def _bake(args) -> int:
     from baker.pipeline import bake_file
 
-    config = load_config(args.config, args.overrides)
+    config = load_config(args.config, args.overrides + ["preview=true"] * args.preview)
     out = Path(args.out)
     progress = None if args.quiet else _Progress(sys.stderr)
     result = bake_file(args.scene, config, out_dir=args.out, cache_dir=_cache_dir(args),
@@ -228,7 +248,8 @@ def _bake(args) -> int:
         print(f"baked {report['texels']['baked']} texels on {report['atlas']['pages']} page(s) "
               f"({report['texels']['covered']} covered); visibility mean {vis['mean']:.3f}, "
               f"min {vis['min']:.3f}, max {vis['max']:.3f}")
-        for name in [*report["files"]["exr"], report["files"]["glb"], report["files"]["report"]]:
+        for name in [*report["files"]["exr"], report["files"]["glb"],
+                     *report["files"].get("preview", []), report["files"]["report"]]:
             print(f"wrote {out / name}")
     return 0
 
@@ -266,6 +287,71 @@ def _compare(args) -> int:
     return 0
 
 
+def _preview(args) -> int:
+    import tempfile
+
+    from baker.atomic import write_bytes_atomic
+    from baker.images import encode_png
+    from baker.preview import contact_sheet, framing_camera, lightmap_view, read_lightmapped
+
+    size = re.fullmatch(r"\s*(\d{1,5})\s*[xX]\s*(\d{1,5})\s*", args.size)
+    if not size or not all(16 <= int(n) <= 8192 for n in size.groups()):
+        raise ConfigError(f"--size {args.size}: expected WIDTHxHEIGHT, each 16 to 8192 "
+                          "pixels, e.g. --size 640x480")
+    if not (-90 < args.elevation < 90):
+        raise ConfigError(f"--elevation {args.elevation:g}: expected degrees between -90 and "
+                          "90 (exclusive)")
+    targets = [Path(p) for p in (args.out, args.atlas) if p is not None]
+    for target in targets:
+        _check_picture_target(target, args.scene)
+    with tempfile.TemporaryDirectory(prefix="baker-preview-") as scratch:
+        glb = args.scene
+        try:
+            lightmapped = read_lightmapped(glb) if glb else None
+        except BakerError as exc:
+            if "has no lightmap" not in str(exc):
+                raise
+            lightmapped = None
+        if lightmapped is None:  # a scene, not a baked GLB: bake it first, in memory
+            glb = _bake_for_preview(args, Path(scratch))
+            lightmapped = read_lightmapped(glb)
+        camera = framing_camera(*lightmapped.bounds, int(size[1]), int(size[2]),
+                                azimuth=args.azimuth, elevation=args.elevation)
+        view = lightmap_view(lightmapped, camera)
+    pictures = {Path(args.out): np.dstack([np.nan_to_num(view)] * 3 + [~np.isnan(view)])}
+    if args.atlas:
+        pictures[Path(args.atlas)] = contact_sheet(lightmapped)
+    for target, image in pictures.items():
+        write_bytes_atomic(target, encode_png(image))
+        print(f"wrote {target}")
+    return 0
+
+
+def _check_picture_target(target: Path, scene: str | None) -> None:
+    """A picture may replace only a picture baker wrote; never the scene, nor a folder."""
+    from baker.images import written_by_baker
+
+    if target.suffix.lower() != ".png":
+        raise ConfigError(f"{target}: a preview is a PNG; name the file .png")
+    if scene is not None and target.resolve() == Path(scene).resolve():
+        raise ConfigError(f"{target}: the picture would replace the scene; name another file")
+    if target.is_dir() or (target.exists() and not target.is_file()):
+        raise ConfigError(f"{target}: is a folder or not a regular file; name a .png file")
+    if target.exists() and not written_by_baker(target):
+        raise ConfigError(f"{target}: exists and baker did not write it; move it away or "
+                          "name another file")
+    if not target.parent.is_dir():
+        raise ConfigError(f"{target.parent}: no such folder for the picture")
+
+
+def _bake_for_preview(args, scratch: Path) -> Path:
+    from baker.pipeline import bake_file
+
+    config = load_config(args.config, args.overrides)
+    result = bake_file(args.scene, config, out_dir=scratch / "out", cache_dir=_cache_dir(args))
+    return scratch / "out" / result.report["files"]["glb"]
+
+
 #: what a stopped bake leaves (baker.publish)
 _WHOLE = "the output folder holds a whole result: the previous one, or the new one if it " \
     "was already published"
@@ -280,6 +366,8 @@ def main(argv: list[str] | None = None) -> int:
             return _bake(args)
         if args.command == "compare":
             return _compare(args)
+        if args.command == "preview":
+            return _preview(args)
     except BakerError as exc:
         print(f"baker: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +15,16 @@ from baker.pipeline import bake
 from baker.scene import Scene
 
 DATA = Path(__file__).parent / "data"
+VALIDATOR = Path(__file__).parent / "node" / "validate.mjs"
+
+
+def validate(path: Path) -> dict:
+    """The Khronos glTF validator's report on a glTF or GLB file."""
+    if not (VALIDATOR.parent / "node_modules" / "gltf-validator").is_dir():
+        pytest.fail("the glTF validator is not installed: run npm ci --prefix tests/node")
+    proc = subprocess.run(["node", str(VALIDATOR), str(path)], capture_output=True, text=True,
+                          check=True)
+    return json.loads(proc.stdout)
 
 
 def page_file(folder: Path, stem: str = "demo", page: int = 0, kind: str = "lightmap",

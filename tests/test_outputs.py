@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pygltflib
 import pytest
-from conftest import DATA, page_file
+from conftest import DATA, page_file, validate
 
 from baker import shapes
 from baker.atomic import atomic_path
@@ -17,23 +16,12 @@ from baker.pipeline import bake
 from baker.config import config_from_dict
 from baker.images import read_exr
 
-VALIDATOR = Path(__file__).parent / "node" / "validate.mjs"
-
-
 @pytest.fixture(scope="module")
 def demo_bake(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
     result = bake(shapes.demo_scene(), config_from_dict({"output": {"exr_dtype": "float"}}),
                   out_dir=out)
     return result, out
-
-
-def _validate(path: Path) -> dict:
-    if not (VALIDATOR.parent / "node_modules" / "gltf-validator").is_dir():
-        pytest.fail("the glTF validator is not installed: run npm ci --prefix tests/node")
-    proc = subprocess.run(["node", str(VALIDATOR), str(path)], capture_output=True, text=True,
-                          check=True)
-    return json.loads(proc.stdout)
 
 
 def test_exr_round_trip(demo_bake):
@@ -57,7 +45,7 @@ def test_report_lists_stages_and_counts(demo_bake):
     result, out = demo_bake
     report = json.loads((out / "demo.bake.json").read_text())
     assert list(report["seconds"]) == ["unwrap", "rasterise", "covered", "height buffer",
-                                       "search", "dilate", "export"]
+                                       "search", "dilate", "seams", "export"]
     assert report["texels"]["baked"] == len(result.texels)
     assert report["texels"]["covered"] == int(result.covered.sum()) > 0
     assert report["files"]["exr"] == [page_file(out).name]
@@ -122,7 +110,7 @@ def test_texcoord1_addresses_the_texel_baked_for_that_point(demo_bake):
 
 def test_glb_passes_the_khronos_validator(demo_bake):
     _, out = demo_bake
-    report = _validate(out / "demo.glb")
+    report = validate(out / "demo.glb")
     assert report["issues"]["numErrors"] == 0, report["issues"]["messages"]
 
 
@@ -130,7 +118,7 @@ def test_multi_page_glb_passes_the_validator(tmp_path):
     scene = shapes.demo_scene()
     result = bake(scene, config_from_dict({"atlas": {"max_page_size": 64}}), out_dir=tmp_path)
     assert result.atlas.pages > 1
-    report = _validate(tmp_path / "demo.glb")
+    report = validate(tmp_path / "demo.glb")
     assert report["issues"]["numErrors"] == 0, report["issues"]["messages"]
     gltf = pygltflib.GLTF2().load(str(tmp_path / "demo.glb"))
     assert len(gltf.materials) == result.atlas.pages == len(list(tmp_path.glob("*.exr")))
@@ -146,7 +134,7 @@ def test_every_real_scene_bakes_to_a_glb_the_validator_passes(tmp_path, name):
                                               "atlas": {"texels_per_unit": 0.5}}),
               out_dir=tmp_path, cache_dir=tmp_path / "cache")
     glb = tmp_path / f"{Path(name).stem}.glb"
-    report = _validate(glb)
+    report = validate(glb)
     assert report["issues"]["numErrors"] == 0, report["issues"]["messages"]
 
 
@@ -160,10 +148,12 @@ def test_zero_area_faces_never_name_a_missing_material(tmp_path):
     config = config_from_dict({"horizon": {"directions": 4}})
     first = bake(scene, config, out_dir=tmp_path, cache_dir=tmp_path / "cache")
     assert first.report["texels"]["degenerate_faces"] > 0
-    report = _validate(tmp_path / "house-5-3.glb")
+    report = validate(tmp_path / "house-5-3.glb")
     assert report["issues"]["numErrors"] == 0, report["issues"]["messages"]
     gltf = pygltflib.GLTF2().load(str(tmp_path / "house-5-3.glb"))
-    assert {p.material for m in gltf.meshes for p in m.primitives} == {0}
+    # each of the house's five materials, none missing
+    assert {p.material for m in gltf.meshes for p in m.primitives} == set(range(5))
+    assert len(gltf.materials) == 5
     again = bake(scene, config, cache_dir=tmp_path / "cache")
     assert again.atlas.cached and again.atlas.cache_problem is None
 
@@ -186,4 +176,4 @@ def test_validator_catches_a_broken_file(tmp_path):
     gltf = pygltflib.GLTF2().load(str(tmp_path / "demo.glb"))
     gltf.meshes[0].primitives[0].attributes.TEXCOORD_1 = 999
     gltf.save_binary(str(tmp_path / "broken.glb"))
-    assert _validate(tmp_path / "broken.glb")["issues"]["numErrors"] > 0
+    assert validate(tmp_path / "broken.glb")["issues"]["numErrors"] > 0

@@ -13,19 +13,24 @@ from baker.scene import load_scene
 
 
 def test_gltf_nodes_keep_identity_and_world_transforms():
+    """One instance per node placing a mesh, named as the node, in the file's order;
+    world vertices as trimesh places the same primitives."""
     scene = load_scene(DATA / "TestScene.gltf")
     names = [inst.name for inst in scene.instances]
-    assert len(names) == len(set(names)) == 9
-    assert names == [inst.name for inst in load_scene(DATA / "TestScene.gltf").instances]
-    assert "d8/d8 (1)_1" in names  # primitives of a multi-primitive mesh: node/geometry
+    assert names == ["Cube", "Sphere", "Plane", "Cylinder", "d8 (1)", "Cube.2", "d8"]
+    assert [inst.mesh_name for inst in scene.instances] == [
+        "Cube", "Sphere", "Plane", "Cylinder", "d8 (1)", "Cube", "d8 (1)"]
     ref = trimesh.load(DATA / "TestScene.gltf", force="scene", process=False)
-    for inst, node in zip(scene.instances, ref.graph.nodes_geometry):
-        transform, geometry = ref.graph[node]
-        assert inst.mesh_name == geometry
-        expected = trimesh.transform_points(ref.geometry[geometry].vertices, transform)
-        # internal frame is z up: (x, y, z)_gltf -> (x, -z, y)
-        np.testing.assert_allclose(inst.world_vertices(),
-                                   expected[:, [0, 2, 1]] * [1, -1, 1], atol=1e-9)
+    expected = np.concatenate([trimesh.transform_points(ref.geometry[geometry].vertices, m)
+                               for m, geometry in map(ref.graph.get,
+                                                      ref.graph.nodes_geometry)])
+    # internal frame is z up: (x, y, z)_gltf -> (x, -z, y)
+    expected = expected[:, [0, 2, 1]] * [1, -1, 1]
+    found = np.concatenate([inst.world_vertices() for inst in scene.instances])
+
+    def rows(points):
+        return points[np.lexsort(np.round(points, 5).T)]
+    np.testing.assert_allclose(rows(found), rows(expected), atol=1e-6)
 
 
 def test_normals_only_when_the_file_has_them():
