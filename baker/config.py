@@ -96,6 +96,9 @@ class RaysOptions(_Checked):
 class AtlasOptions(_Checked):
     """Lightmap UV layout (xatlas)."""
 
+    unwrap: str = field(default="xatlas", metadata=_choice(
+        "xatlas", "keep", doc="unwrap with xatlas, or keep the file's own TEXCOORD_1 "
+        "(glTF; every mesh needs one, in [0, 1], without overlaps)"))
     texels_per_unit: float = field(default=2.0, metadata=_number(0.0, lo_open=True,
                                                                   doc="lightmap texels per metre"))
     max_page_size: int = field(default=2048, metadata=_number(16, 16384, integer=True,

@@ -32,6 +32,8 @@ import numpy as np
 
 from .atomic import write_bytes_atomic
 from .gltf_document import ELEMENT_ARRAY_BUFFER, GltfDocument
+from .material_occlusion import lightmapped_by_baker, own_occlusion
+from .errors import SceneError
 from .scene import Scene, SourcePlacement
 from .unwrap import Atlas
 
@@ -61,8 +63,15 @@ def write_glb(path: str | Path, scene: Scene, atlas: Atlas, page_pngs: list[byte
     page_exr_names : list of str
         File name of each page's EXR, relative to the glb.
     """
-    write_bytes_atomic(path, lightmapped_document(scene, atlas, page_pngs,
-                                                  page_exr_names).glb_bytes())
+    try:
+        document = lightmapped_document(scene, atlas, page_pngs, page_exr_names)
+    except (TypeError, AttributeError, KeyError, IndexError, ValueError) as exc:
+        # the reader checks what the bake reads; the rest of a hostile document
+        # (morph targets, variants, extensions of other types) shows here
+        raise SceneError(f"{scene.name}: the glTF has a property of the wrong type that "
+                         f"the output must carry over ({type(exc).__name__}: {exc}); the "
+                         "file is corrupt: re-export it") from None
+    write_bytes_atomic(path, document.glb_bytes())
 
 
 def lightmapped_document(scene: Scene, atlas: Atlas, page_pngs: list[bytes],
@@ -87,7 +96,9 @@ def lightmapped_document(scene: Scene, atlas: Atlas, page_pngs: list[bytes],
                                    "name": f"lightmap.{page}"})
         textures.append(doc.add("textures", {"source": image, "sampler": sampler,
                                              "name": f"lightmap.{page}"}))
-    materials = _MaterialVariants(doc, placements, textures, page_exr_names)
+    # a kept layout is the file's own TEXCOORD_1: nothing moves to make room for it
+    shift = not atlas.from_file
+    materials = _MaterialVariants(doc, placements, textures, page_exr_names, shift)
     meshes = copy.deepcopy(doc.entries("meshes"))  # as read: copies start from these
     placed = set()
     for inst, uv, place in zip(scene.instances, atlas.meshes, placements):
@@ -97,9 +108,15 @@ def lightmapped_document(scene: Scene, atlas: Atlas, page_pngs: list[bytes],
             doc.json["nodes"][place.node]["mesh"] = mesh
         placed.add(place.mesh)
         doc.json["meshes"][mesh]["primitives"] = _lightmapped_primitives(
-            doc, meshes[place.mesh]["primitives"], place, uv, materials)
-    _drop_unused_data(doc)
-    return doc
+            doc, meshes[place.mesh]["primitives"], place, uv, materials, shift)
+    old_lightmaps = {m["occlusionTexture"].get("index") for m in materials.original
+                     if lightmapped_by_baker(m) and isinstance(m.get("occlusionTexture"), dict)}
+    compact = GltfDocument(json=copy.deepcopy(doc.json), blob=doc.blob, notes=[])
+    try:
+        _drop_unused_data(compact, old_lightmaps)
+    except (TypeError, AttributeError, KeyError, IndexError):
+        return doc  # a malformed part of the file: everything is kept as it is
+    return compact
 
 
 class _MaterialVariants:
@@ -108,8 +125,8 @@ class _MaterialVariants:
     index, unless a primitive that is not baked also uses it."""
 
     def __init__(self, doc: GltfDocument, placements: list[SourcePlacement],
-                 textures: list[int], exr_names: list[str]):
-        self.doc, self.textures, self.exr_names = doc, textures, exr_names
+                 textures: list[int], exr_names: list[str], shift: bool):
+        self.doc, self.textures, self.exr_names, self.shift = doc, textures, exr_names, shift
         self.original = copy.deepcopy(doc.entries("materials"))
         baked = {(p.mesh, k) for p in placements for k in p.primitives}
         self.claimed = {prim.get("material")
@@ -121,17 +138,21 @@ class _MaterialVariants:
     def __call__(self, material, page: int) -> int:
         key = (material, int(page))
         if key not in self.index:
-            usable = type(material) is int and 0 <= material < len(self.original)
+            usable = type(material) is int and 0 <= material < len(self.original) \
+                and isinstance(self.original[material], dict)
             # a primitive without a material gets a plain one (glTF's default is fully
             # metallic, which engines draw black without an environment map)
             entry = copy.deepcopy(self.original[material]) if usable else {
                 "name": f"lightmap.{page}", "pbrMetallicRoughness": {
                     "metallicFactor": 0.0, "roughnessFactor": 1.0}}
-            _shift_texcoords(entry)
+            if self.shift and not lightmapped_by_baker(entry):
+                _shift_texcoords(entry)
+            own = own_occlusion(entry)
             extras = entry.setdefault("extras", {})
             if isinstance(extras, dict):
-                if "occlusionTexture" in entry:
-                    extras["material_occlusionTexture"] = entry["occlusionTexture"]
+                extras.pop("material_occlusionTexture", None)
+                if own is not None:
+                    extras["material_occlusionTexture"] = own
                 extras["lightmap_exr"] = self.exr_names[page]
                 extras["lightmap_page"] = int(page)
             entry["occlusionTexture"] = {"index": self.textures[page], "texCoord": 1}
@@ -145,9 +166,12 @@ class _MaterialVariants:
 
 
 def _lightmapped_primitives(doc: GltfDocument, primitives: list[dict], place: SourcePlacement,
-                            uv, materials: _MaterialVariants) -> list[dict]:
+                            uv, materials: _MaterialVariants, shift: bool) -> list[dict]:
     """A mesh's primitives with the baked ones in the lightmap's vertex layout, one
-    per atlas page; the others as they were."""
+    per atlas page; the others as they were.  ``shift``: the input's TEXCOORD_n
+    (n >= 1) move up one (else its TEXCOORD_1 is the lightmap's, replaced: a kept
+    layout, or a GLB baker wrote)."""
+    materials_in = materials.original  # as read: variants are written over them
     accessors = doc.entries("accessors")
     # the atlas's faces follow the instance's, wound as the world sees them
     faces = uv.faces[:, ::-1] if place.mirrored else uv.faces
@@ -159,6 +183,12 @@ def _lightmapped_primitives(doc: GltfDocument, primitives: list[dict], place: So
             out.append(copy.deepcopy(prim))
             continue
         j = baked[k]
+        material = prim.get("material")
+        # a GLB baker wrote, baked again: its TEXCOORD_1 is the old lightmap, replaced
+        again = type(material) is int and 0 <= material < len(materials_in) \
+            and lightmapped_by_baker(materials_in[material])
+        rename = _shifted if shift and not again \
+            else (lambda name: None if name == "TEXCOORD_1" else name)
         own_faces = faces[place.face_start[j]:place.face_start[j + 1]]
         own_pages = face_page[place.face_start[j]:place.face_start[j + 1]]
         used = np.unique(own_faces)
@@ -167,10 +197,10 @@ def _lightmapped_primitives(doc: GltfDocument, primitives: list[dict], place: So
         source = uv.source_vertex[used] - place.vertex_start[j]
 
         def carried(attributes: dict) -> dict:
-            return {_shifted(name): doc.add_accessor(doc.accessor(a)[source],
-                                                     like=accessors[a],
-                                                     bounds=name == "POSITION")
-                    for name, a in attributes.items()}
+            return {rename(name): doc.add_accessor(doc.accessor(a)[source],
+                                                   like=accessors[a],
+                                                   bounds=name == "POSITION")
+                    for name, a in attributes.items() if rename(name) is not None}
 
         attributes = carried(prim["attributes"])
         attributes["TEXCOORD_1"] = doc.add_accessor(uv.uv[used].astype(np.float32))
@@ -258,10 +288,11 @@ def _built_document(scene: Scene) -> tuple[GltfDocument, list[SourcePlacement]]:
     return doc, placements
 
 
-def _drop_unused_data(doc: GltfDocument) -> None:
+def _drop_unused_data(doc: GltfDocument, old_lightmaps: set) -> None:
     """Remove the accessors and buffer views nothing names any more (the baked
-    primitives' old attributes) and compact the blob.  Skipped when the document
-    uses an extension that may name them itself."""
+    primitives' old attributes), and the textures ``old_lightmaps`` (the lightmaps of
+    a GLB baker wrote, baked again) once unnamed, and compact the blob.  Skipped when
+    the document uses an extension that may name them itself."""
     if any(not (isinstance(e, str) and e.startswith(_NO_DATA_REFERENCES))
            for e in doc.entries("extensionsUsed")):
         return
@@ -278,12 +309,21 @@ def _drop_unused_data(doc: GltfDocument) -> None:
     for animation in doc.entries("animations"):
         for sampler in animation.get("samplers", []):
             accessor_refs += [(sampler, "input"), (sampler, "output")]
-    accessors = doc.entries("accessors")
-    kept = sorted({holder[key] for holder, key in accessor_refs})
-    new_index = {old: new for new, old in enumerate(kept)}
-    for holder, key in accessor_refs:
-        holder[key] = new_index[holder[key]]
-    doc.json["accessors"] = [accessors[i] for i in kept]
+    _renumber(doc, "accessors", accessor_refs)
+    # a GLB baker wrote, baked again: its old lightmaps' textures, images and sampler go
+    # once no material names them (the input's own unused textures stay)
+    old = {t for t in old_lightmaps if type(t) is int and 0 <= t < len(doc.entries("textures"))}
+    old_textures = [doc.json["textures"][t] for t in old]
+    texture_refs = [(info, "index") for material in doc.entries("materials")
+                    for info in _texture_infos(material)]
+    _renumber(doc, "textures", texture_refs, old)
+    image_refs = [(holder, "source") for texture in doc.entries("textures")
+                  for holder in [texture, *(texture.get("extensions") or {}).values()]
+                  if isinstance(holder, dict) and type(holder.get("source")) is int]
+    _renumber(doc, "images", image_refs, {t.get("source") for t in old_textures})
+    sampler_refs = [(t, "sampler") for t in doc.entries("textures")
+                    if type(t.get("sampler")) is int]
+    _renumber(doc, "samplers", sampler_refs, {t.get("sampler") for t in old_textures})
 
     view_refs = []
     for acc in doc.json["accessors"]:
@@ -295,10 +335,7 @@ def _drop_unused_data(doc: GltfDocument) -> None:
     view_refs += [(image, "bufferView") for image in doc.entries("images")
                   if "bufferView" in image]
     views = doc.entries("bufferViews")
-    kept = sorted({holder[key] for holder, key in view_refs})
-    new_index = {old: new for new, old in enumerate(kept)}
-    for holder, key in view_refs:
-        holder[key] = new_index[holder[key]]
+    kept = _renumber(doc, "bufferViews", view_refs)
     blob = bytearray()
     for old in kept:
         view = views[old]
@@ -308,5 +345,35 @@ def _drop_unused_data(doc: GltfDocument) -> None:
         payload = doc.blob[start:start + view["byteLength"]]
         view["byteOffset"] = len(blob)
         blob.extend(payload)
-    doc.json["bufferViews"] = [views[i] for i in kept]
     doc.blob = blob
+
+
+def _renumber(doc: GltfDocument, key: str, refs: list, droppable=None) -> list[int]:
+    """Keep the entries of array ``key`` that ``refs`` ((holder, field) pairs) name, and
+    those not ``droppable`` (default: all are), renumbering the references; returns
+    the old indices kept, in order."""
+    entries = doc.entries(key)
+    named = {holder[field] for holder, field in refs
+             if type(holder[field]) is int and 0 <= holder[field] < len(entries)}
+    kept = [i for i in range(len(entries))
+            if i in named or (droppable is not None and i not in droppable)]
+    new_index = {old: new for new, old in enumerate(kept)}
+    for holder, field in refs:
+        holder[field] = new_index.get(holder[field], holder[field])
+    if key in doc.json:
+        doc.json[key] = [entries[i] for i in kept]
+    return kept
+
+
+def _texture_infos(value):
+    """The texture references of a material: every object with an ``index`` under a key
+    ending in ``Texture`` (core, extensions, and baker's extras alike)."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if key.endswith("Texture") and isinstance(item, dict) \
+                    and type(item.get("index")) is int:
+                yield item
+            yield from _texture_infos(item)
+    elif isinstance(value, list):
+        for item in value:
+            yield from _texture_infos(item)

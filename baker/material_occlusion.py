@@ -32,8 +32,24 @@ def occlusion_texture(scene: Scene, instance: int, primitive: int) -> dict | Non
     m = prim.get("material")
     if not (type(m) is int and 0 <= m < len(materials)) or not isinstance(materials[m], dict):
         return None
-    info = materials[m].get("occlusionTexture")
+    info = own_occlusion(materials[m])
     return info if isinstance(info, dict) and type(info.get("index")) is int else None
+
+
+def own_occlusion(material: dict):
+    """A material's own occlusion texture info: its ``occlusionTexture``, or, in a GLB
+    baker wrote (``extras.lightmap_exr``), the one baker moved to
+    ``extras.material_occlusionTexture`` (its ``occlusionTexture`` is the lightmap,
+    which a new bake replaces)."""
+    if lightmapped_by_baker(material):
+        return material["extras"].get("material_occlusionTexture")
+    return material.get("occlusionTexture")
+
+
+def lightmapped_by_baker(material) -> bool:
+    """Whether a material is one baker gave a lightmap (a GLB baker wrote, baked again)."""
+    return isinstance(material, dict) and isinstance(material.get("extras"), dict) \
+        and "lightmap_exr" in material["extras"]
 
 
 def has_occlusion_textures(scene: Scene) -> bool:

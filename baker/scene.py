@@ -73,6 +73,8 @@ class MeshInstance:
         surface is shaded with flat face normals.
     uv0 : (V, 2) float64 or None
         The file's first texture coordinates (glTF convention, v down).
+    uv1 : (V, 2) float64 or None
+        The file's second (glTF ``TEXCOORD_1``, a lightmap layout it may have).
     to_world : (4, 4) float64
         Mesh-local to internal world (z up, metres).
     source : SourcePlacement or None
@@ -86,6 +88,7 @@ class MeshInstance:
     to_world: np.ndarray
     normals: np.ndarray | None = None
     uv0: np.ndarray | None = None
+    uv1: np.ndarray | None = None
     source: SourcePlacement | None = None
 
     def world_vertices(self) -> np.ndarray:
@@ -316,9 +319,8 @@ def _gltf_scene(path: Path, options: SceneOptions) -> Scene:
             # a primitive without normals of its own is shaded flat (zeros: the face normal)
             normals = np.concatenate([np.zeros((len(p["vertices"]), 3)) if p["normals"] is None
                                       else p["normals"] for p in parts])
-        uv0 = None
-        if all(p["uv0"] is not None for p in parts):
-            uv0 = np.concatenate([p["uv0"] for p in parts])
+        uv0, uv1 = (np.concatenate([p[k] for p in parts])
+                    if all(p[k] is not None for p in parts) else None for k in ("uv0", "uv1"))
         node_entry = document.json["nodes"][node]
         name = node_entry.get("name") if isinstance(node_entry.get("name"), str) \
             and node_entry.get("name") else _name(meshes[m], m)
@@ -326,7 +328,7 @@ def _gltf_scene(path: Path, options: SceneOptions) -> Scene:
         instances.append(_instance(
             path, name=_unique(name, used), mesh_name=_name(meshes[m], m),
             vertices=np.concatenate([p["vertices"] for p in parts]), faces=faces,
-            to_world=to_world, normals=normals, uv0=uv0,
+            to_world=to_world, normals=normals, uv0=uv0, uv1=uv1,
             source=SourcePlacement(node=node, mesh=m,
                                    primitives=tuple(p["primitive"] for p in parts),
                                    vertex_start=vertex_start, face_start=face_start,
@@ -407,8 +409,8 @@ def _node_matrix(path: Path, node: dict, index: int) -> np.ndarray:
 
 def _mesh_triangles(document: GltfDocument, mesh: dict) -> list[dict]:
     """The surface primitives of a mesh that hold triangles, each as a dict: its index
-    (``primitive``), ``vertices`` (V, 3), ``faces`` (F, 3) into them, ``normals`` and
-    ``uv0`` (or None)."""
+    (``primitive``), ``vertices`` (V, 3), ``faces`` (F, 3) into them, ``normals``,
+    ``uv0`` and ``uv1`` (or None)."""
     parts = []
     for k, prim in enumerate(_entries(mesh, "primitives")):
         mode = prim.get("mode", _TRIANGLES)
@@ -423,17 +425,14 @@ def _mesh_triangles(document: GltfDocument, mesh: dict) -> list[dict]:
         faces = _triangles(order, mode)
         if len(faces) == 0:
             continue
-        normals = uv0 = None
-        if attributes.get("NORMAL") is not None:
-            normals = document.floats(attributes["NORMAL"])
-        if attributes.get("TEXCOORD_0") is not None:
-            uv0 = document.floats(attributes["TEXCOORD_0"])
-        if normals is not None and normals.shape != vertices.shape:
-            raise SceneError("its NORMAL does not match its POSITION")
-        if uv0 is not None and uv0.shape != (len(vertices), 2):
-            raise SceneError("its TEXCOORD_0 does not match its POSITION")
-        parts.append({"primitive": k, "vertices": vertices, "faces": faces,
-                      "normals": normals, "uv0": uv0})
+        found = {}
+        for key, name, columns in (("normals", "NORMAL", 3), ("uv0", "TEXCOORD_0", 2),
+                                   ("uv1", "TEXCOORD_1", 2)):
+            found[key] = None if attributes.get(name) is None \
+                else document.floats(attributes[name])
+            if found[key] is not None and found[key].shape != (len(vertices), columns):
+                raise SceneError(f"its {name} does not match its POSITION")
+        parts.append({"primitive": k, "vertices": vertices, "faces": faces, **found})
     return parts
 
 

@@ -18,6 +18,7 @@ from .errors import BakerError
 from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
 from .horizon import (NEAR_FIELD_CELLS, NEAR_FIELD_MIN_CELLS, receiver_points,
                       texel_sky_visibility)
+from .kept_atlas import kept_atlas
 from .material_occlusion import material_occlusion
 from .raster import Texels, rasterise_atlas
 from .rays import RayScene, surface_epsilon
@@ -82,8 +83,12 @@ class Work:
 
 
 def unwrap_atlas(work: Work, advance) -> dict:
-    """Adds ``atlas``: the lightmap UV layout (xatlas, cached by content)."""
+    """Adds ``atlas``: the lightmap UV layout (xatlas, cached by content; or the file's
+    own, :mod:`baker.kept_atlas`)."""
     opt = work.config.atlas
+    if opt.unwrap == "keep":
+        return {"atlas": kept_atlas(work.scene.instances, opt.texels_per_unit,
+                                    opt.max_page_size)}
     # in texel units and without the node's rotation and translation: the layout
     # (and its cache entry) does not change when a scene is moved, turned or scaled
     # together with its texel density

@@ -69,6 +69,8 @@ class Atlas:
     cached: bool = False
     #: what was wrong with the cache (an entry replaced, a folder not writable), or None
     cache_problem: str | None = None
+    #: the layout is the file's own TEXCOORD_1 (atlas.unwrap: keep, baker.kept_atlas)
+    from_file: bool = False
 
 
 def unwrap(meshes: list[tuple[np.ndarray, np.ndarray]], texels_per_unit: float,

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
-from conftest import bake_instances, world_positions
+from conftest import DATA, bake_instances, world_positions
 
 from baker import shapes
 import trimesh
@@ -179,3 +181,22 @@ def test_report_has_statistics_of_every_result_channel():
     assert list(result.channels) == ["visibility"]
     assert result.report["visibility"]["count"] == len(result.texels)
     assert result.atlas_pages["visibility"].shape == result.pages.shape[:3]
+
+
+def test_the_readme_library_example_runs_in_a_fresh_interpreter(tmp_path):
+    """The README's example, as written, on a real scene: the names it imports are the
+    functions (``from baker import bake`` once returned the module baker.bake)."""
+    import re
+    import subprocess
+    import sys
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    code = re.search(r"## Library\n\n```python\n(.*?)```", readme, re.S).group(1)
+    code = code.replace('"city.glb"', repr(str(DATA / "TestScene.gltf")))
+    code = code.replace('out_dir="out"', f"out_dir={str(tmp_path / 'out')!r}")
+    code += "\nassert result.channels['visibility'].size == len(result.texels)\n"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "out" / "TestScene.glb").is_file()
+    assert "StageEvent" in proc.stdout  # progress=print saw the stages
