@@ -46,6 +46,11 @@ _NO_DATA_REFERENCES = ("KHR_materials_", "KHR_texture_", "EXT_texture_", "KHR_li
 
 _TEXCOORD = re.compile(r"TEXCOORD_(\d+)")
 
+#: the properties glTF 2.0 defines for a material
+_MATERIAL_PROPERTIES = {"name", "extensions", "extras", "pbrMetallicRoughness", "normalTexture",
+                        "occlusionTexture", "emissiveTexture", "emissiveFactor", "alphaMode",
+                        "alphaCutoff", "doubleSided"}
+
 
 def write_glb(path: str | Path, scene: Scene, atlas: Atlas, page_pngs: list[bytes],
               page_exr_names: list[str]) -> None:
@@ -150,6 +155,10 @@ class _MaterialVariants:
             own = own_occlusion(entry)
             extras = entry.setdefault("extras", {})
             if isinstance(extras, dict):
+                # properties glTF does not define (an exporter's own) are kept in extras,
+                # where glTF puts application data, rather than where validators object
+                for key in [k for k in entry if k not in _MATERIAL_PROPERTIES]:
+                    extras[key] = entry.pop(key)
                 extras.pop("material_occlusionTexture", None)
                 if own is not None:
                     extras["material_occlusionTexture"] = own

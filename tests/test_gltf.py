@@ -150,11 +150,12 @@ def test_the_output_validates_with_no_issue_the_input_does_not_have(round_trip, 
     source, baked = round_trip
     baked.save_binary(str(tmp_path / "baked.glb"))
     report = validate(tmp_path / "baked.glb")["issues"]
-    assert report["numErrors"] == 0, report["messages"]
-    # TestScene's own material carries a property glTF does not define (commonConstant):
-    # the only warning, kept as the input has it
-    warnings = {(m["code"], m["pointer"]) for m in report["messages"] if m["severity"] == 1}
-    assert warnings <= {("UNEXPECTED_PROPERTY", "/materials/4/commonConstant")}
+    assert report["numErrors"] == report["numWarnings"] == 0, report["messages"]
+    # TestScene's own material carries a property glTF does not define: kept, in extras
+    # (where it was, the validator warned of it)
+    if any(m.name == "ConstantMat" for m in source.materials):
+        constant = next(m for m in baked.materials if m.name == "ConstantMat")
+        assert "commonConstant" in constant.extras
 
 
 def _bake(builder: GltfBuilder, tmp_path: Path, suffix=".glb") -> pygltflib.GLTF2:
