@@ -134,6 +134,19 @@ class HorizonOptions(_Checked):
 
 
 @dataclass(frozen=True)
+class EstimateOptions(_Checked):
+    """The error estimate every horizon and hybrid bake makes against rays, on a
+    random sample of its texels (baker.error_estimate)."""
+
+    texels: int = field(default=2000, metadata=_number(0, 10_000_000, integer=True,
+                                                       doc="texels traced (0: no estimate)"))
+    estimate_samples: int = field(default=512, metadata=_number(
+        2, 65536, integer=True, doc="rays per traced texel, in two independent halves"))
+    estimate_seed: int = field(default=0, metadata=_number(
+        0, 2**31 - 1, integer=True, doc="seed of the texel sample and its rays"))
+
+
+@dataclass(frozen=True)
 class SkyOptions(_Checked):
     """The sky being integrated over the horizon profile."""
 
@@ -171,6 +184,7 @@ class BakeConfig:
     rays: RaysOptions = field(default_factory=RaysOptions)
     sky: SkyOptions = field(default_factory=SkyOptions)
     output: OutputOptions = field(default_factory=OutputOptions)
+    estimate: EstimateOptions = field(default_factory=EstimateOptions)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict (JSON/YAML ready)."""
@@ -187,6 +201,7 @@ SECTIONS: dict[str, type] = {
     "rays": RaysOptions,
     "sky": SkyOptions,
     "output": OutputOptions,
+    "estimate": EstimateOptions,
 }
 
 #: bare key -> section, for ``--set key=value``

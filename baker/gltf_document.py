@@ -121,9 +121,13 @@ class GltfDocument:
                 or not isinstance(accessors[index], dict):
             raise SceneError(f"accessor {index!r} does not exist")
         acc = accessors[index]
+        if acc.get("componentType") not in COMPONENT_DTYPE or acc.get("type") not in \
+                TYPE_COMPONENTS:
+            raise SceneError(f"accessor {index} has componentType {acc.get('componentType')!r}"
+                             f" and type {acc.get('type')!r}, not glTF's")
         dtype = np.dtype(COMPONENT_DTYPE[acc["componentType"]])
         columns = TYPE_COMPONENTS[acc["type"]]
-        count = acc["count"]
+        count = acc.get("count")
         if not (type(count) is int and count >= 0):
             raise SceneError(f"accessor {index} has count {count!r}")
         data = self._rows(acc.get("bufferView"), acc.get("byteOffset", 0), count,
@@ -169,11 +173,9 @@ class GltfDocument:
         image = images[source] if type(source) is int and 0 <= source < len(images) else {}
         if "bufferView" not in image:
             raise SceneError("it has no image in the file")
-        view = self.entries("bufferViews")[image["bufferView"]]
-        start = view.get("byteOffset", 0)
+        data = self.view_bytes(image["bufferView"])
         try:
-            pixels = decode_image(bytes(self.blob[start:start + view["byteLength"]]),
-                                  image.get("mimeType", "image/png"))
+            pixels = decode_image(data, image.get("mimeType", "image/png"))
         except OSError as exc:
             raise OSError(f"its image cannot be decoded ({exc})") from None
         samplers, sampler = self.entries("samplers"), entry.get("sampler")
@@ -181,14 +183,32 @@ class GltfDocument:
             else {}
         return pixels, (sampler.get("wrapS", REPEAT), sampler.get("wrapT", REPEAT))
 
+    def view_bytes(self, index: int) -> bytes:
+        """The bytes of buffer view ``index``."""
+        views = self.entries("bufferViews")
+        if not (type(index) is int and 0 <= index < len(views)):
+            raise SceneError(f"buffer view {index!r} does not exist")
+        start, length = views[index].get("byteOffset", 0), views[index].get("byteLength")
+        if not (type(start) is int and type(length) is int and 0 <= start
+                and 0 <= length <= len(self.blob) - start):
+            raise SceneError(f"buffer view {index} lies outside the file's buffer")
+        return bytes(self.blob[start:start + length])
+
     def _rows(self, view_index, offset, count, dtype, columns, packed=False) -> np.ndarray:
         views = self.entries("bufferViews")
         if not (type(view_index) is int and 0 <= view_index < len(views)):
             raise SceneError(f"buffer view {view_index!r} does not exist")
         view = views[view_index]
-        start = view.get("byteOffset", 0) + offset
         element = dtype.itemsize * columns
-        stride = element if packed else (view.get("byteStride") or element)
+        stride = element if packed else view.get("byteStride", element)
+        fields = (view.get("byteOffset", 0), view.get("byteLength", 0), offset, stride)
+        if not all(type(f) is int and f >= 0 for f in fields):
+            raise SceneError(f"buffer view {view_index} or its accessor has a byte offset, "
+                             "length or stride that is not a count of bytes")
+        if stride < element:
+            raise SceneError(f"buffer view {view_index}'s byteStride {stride} is shorter than "
+                             f"its elements ({element} bytes)")
+        start = view.get("byteOffset", 0) + offset
         if count == 0:
             return np.zeros((0, columns), dtype)
         span = (count - 1) * stride + element
@@ -265,6 +285,10 @@ def _parse_glb(path: Path, raw: bytes):
     if len(raw) < 20:
         raise SceneError(f"{path}: cannot read scene (a GLB header without content; the file "
                          "is truncated)")
+    version = struct.unpack_from("<I", raw, 4)[0]
+    if version != 2:
+        raise SceneError(f"{path}: cannot read scene (a GLB of version {version}; baker reads "
+                         "glTF 2.0: convert the file)")
     offset, document, binary = 12, None, None
     while offset + 8 <= len(raw):
         length, kind = struct.unpack_from("<II", raw, offset)

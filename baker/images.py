@@ -70,7 +70,10 @@ def decode_image(data: bytes, mime_type: str) -> np.ndarray:
     try:
         os.write(fd, data)
         os.close(fd)
-        pixels, _ = read_exr(tmp)  # any format OpenImageIO reads, despite the name
+        try:
+            pixels, _ = read_exr(tmp)  # any format OpenImageIO reads, despite the name
+        except OSError as exc:  # without the temporary file's name, which says nothing
+            raise OSError(str(exc).replace(f"{tmp}: ", "").strip() or "unreadable") from None
         return pixels
     finally:
         os.unlink(tmp)

@@ -45,6 +45,12 @@ from .scene import Scene
 from .unwrap import Atlas
 
 
+#: metres from the origin a scene may reach: world coordinates are float64 (a step of
+#: 1e-7 m here; tests bake the same lightmap 1e7 m out), and everything after them is
+#: relative to the scene's centre; far past this a texel's size drowns in rounding
+MAX_COORDINATE = 1e9
+
+
 @dataclass(frozen=True)
 class Stage:
     """One step of the bake: ``run(work, advance) -> additions``, when ``applies(work)``
@@ -75,6 +81,8 @@ STAGES = (
     Stage("height buffer", stages.height_buffer, _searches),
     Stage("search", stages.search, _searches),
     Stage("rays", stages.trace, _traces),
+    Stage("estimate", stages.estimate, lambda work: work.config.shading.method != "embree"
+          and work.config.estimate.texels > 0),
     Stage("occlusion textures", stages.occlusion_textures, _has_occlusion_textures),
     Stage("dilate", stages.dilate),
     Stage("seams", stages.stitch_seams, lambda work: work.config.output.stitch_seams),
@@ -194,6 +202,11 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
                          "scene settings (bake_file does)")
     world = [inst.world_vertices() for inst in scene.instances]
     points = np.concatenate(world)
+    reach = float(np.abs(points).max()) if np.isfinite(points).all() else np.inf
+    if reach > MAX_COORDINATE:
+        raise BakerError(f"{scene.name}: the scene reaches {reach:.3g} m from the origin "
+                         f"(more than {MAX_COORDINATE:.0e} m), beyond the precision the bake "
+                         "keeps; check scene.scale and the nodes' transforms")
     lo, hi = points.min(axis=0), points.max(axis=0)
     stages.check_memory(scene, world, lo, hi, config)
     if out_dir is not None:

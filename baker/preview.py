@@ -133,10 +133,18 @@ def read_lightmapped(glb: str | Path) -> LightmappedTriangles:
                                  "preview a GLB that baker wrote")
             faces = inst.faces[place.face_start[j]:place.face_start[j + 1]]
             uv = doc.floats(prim["attributes"]["TEXCOORD_1"])
+            if not np.isfinite(uv).all():
+                raise BakerError(f"{glb}: mesh '{inst.mesh_name}' has a TEXCOORD_1 that is "
+                                 "not finite; the file is damaged: bake the scene again")
             corners.append(world[faces])
             uvs.append(uv[faces - place.vertex_start[j]])
             textures.append(np.full(len(faces), index.setdefault(texture, len(index))))
-    pages = [doc.texture(t)[0][..., 0].astype(np.float64) for t in index]
+    pages = []
+    for t in index:
+        try:
+            pages.append(doc.texture(t)[0][..., 0].astype(np.float64))
+        except (OSError, BakerError) as exc:
+            raise BakerError(f"{glb}: the lightmap texture {t}: {exc}") from None
     points = np.concatenate(corners).reshape(-1, 3)
     to_gltf = np.linalg.inv(Y_UP_TO_Z_UP)[:3, :3]
     gltf_points = points @ to_gltf.T

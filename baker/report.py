@@ -45,6 +45,7 @@ def bake_report(result, work, seconds: dict[str, float], files: dict | None = No
                   "texels_per_unit_achieved": work.texel_density},
         "paths": _paths(work.paths, seconds),
         "seams": dict(work.seams),
+        "error_estimate": dict(work.error),
         "skipped_meshes": list(scene.skipped_meshes),
         "notes": list(scene.notes) + list(work.notes),
     }

@@ -100,7 +100,11 @@ class MeshInstance:
         """(V, 3) float64 unit vertex normals in the world frame, or None."""
         if self.normals is None:
             return None
-        n = self.normals @ np.linalg.inv(self.to_world[:3, :3])  # inverse transpose
+        # the inverse transpose, as the cofactor matrix (rows r1 x r2, r2 x r0, r0 x r1)
+        # with det's sign: defined for a node that flattens its mesh (scale 0) too
+        m = self.to_world[:3, :3]
+        cofactor = np.cross(m[[1, 2, 0]], m[[2, 0, 1]])
+        n = self.normals @ (cofactor.T * (-1.0 if np.linalg.det(m) < 0 else 1.0))
         length = np.linalg.norm(n, axis=1, keepdims=True)
         return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
@@ -394,6 +398,12 @@ def _node_matrix(path: Path, node: dict, index: int) -> np.ndarray:
                 [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+            norm = np.sqrt(x * x + y * y + z * z + w * w)
+            if not norm > 1e-6:
+                raise SceneError(f"{path}: node '{_name(node, index)}' has the rotation "
+                                 f"({x:g}, {y:g}, {z:g}, {w:g}), no unit quaternion; the file "
+                                 "is corrupt: re-export it")
+            x, y, z, w = x / norm, y / norm, z / norm, w / norm  # as engines read it
             matrix = np.eye(4)
             matrix[:3, :3] = rotation * scale
             matrix[:3, 3] = t
@@ -458,18 +468,53 @@ def _check_references(path: Path, document: GltfDocument) -> list[str]:
     meshes = _entries(document.json, "meshes")
     accessors = _entries(document.json, "accessors")
     notes = []
+    version = document.json.get("asset", {}).get("version") \
+        if isinstance(document.json.get("asset"), dict) else None
+    if not (isinstance(version, str) and version.startswith("2.")):
+        raise SceneError(f"{path}: cannot read scene (glTF version {version!r}; baker reads "
+                         "glTF 2.0: convert the file)")
+    scenes = _entries(document.json, "scenes")
+    chosen = document.json.get("scene", 0)
+    if len(scenes) > 1 and type(chosen) is int and 0 <= chosen < len(scenes):
+        notes.append(f"the file has {len(scenes)} scenes: the default one, "
+                     f"'{_name(scenes[chosen], chosen)}', is baked; the output keeps them all")
+
+    def refuse(what: str):
+        raise SceneError(f"{path}: {what}; the file is corrupt: re-export it")
+
+    def check(owner: str, value, count: int, what: str):
+        if value is not None and not (type(value) is int and 0 <= value < count):
+            refuse(f"{owner} names {what} {value!r}, but the file has {count}")
+
+    for t, texture in enumerate(_entries(document.json, "textures")):
+        check(f"texture {t}", texture.get("source"), len(_entries(document.json, "images")),
+              "image")
+        check(f"texture {t}", texture.get("sampler"), len(_entries(document.json, "samplers")),
+              "sampler")
     for n, node in enumerate(_entries(document.json, "nodes")):
         mesh = node.get("mesh")
         if mesh is not None and not (type(mesh) is int and 0 <= mesh < len(meshes)):
             raise SceneError(f"{path}: node '{_name(node, n)}' names mesh {mesh!r}, but the "
                              f"file has {len(meshes)} meshes; the file is corrupt: re-export it")
+        check(f"node '{_name(node, n)}'", node.get("skin"), len(_entries(document.json, "skins")),
+              "skin")
+        if not isinstance(node.get("children", []), list):
+            refuse(f"node '{_name(node, n)}' has children {node['children']!r}, not a list")
         if "skin" in node and mesh is not None:
             notes.append(f"mesh '{_name(meshes[mesh], mesh)}' is skinned: baked in its rest "
                          "pose, without the skeleton's pose")
+    materials = _entries(document.json, "materials")
     for m, mesh in enumerate(meshes):
         primitives = _entries(mesh, "primitives")
+        if not primitives:
+            refuse(f"mesh '{_name(mesh, m)}' has no primitives")
         dropped = {}
         for prim in primitives:
+            check(f"mesh '{_name(mesh, m)}'", prim.get("material"), len(materials), "material")
+            if not (type(prim.get("mode", _TRIANGLES)) is int and 0 <= prim.get(
+                    "mode", _TRIANGLES) <= _TRIANGLE_FAN):
+                refuse(f"mesh '{_name(mesh, m)}' has a primitive of mode "
+                       f"{prim.get('mode')!r}, not a glTF one (0 to 6)")
             attributes = prim.get("attributes")
             used = [prim.get("indices"),
                     *(attributes.values() if isinstance(attributes, dict) else ())]
@@ -479,11 +524,9 @@ def _check_references(path: Path, document: GltfDocument) -> list[str]:
                     raise SceneError(f"{path}: mesh '{_name(mesh, m)}' names accessor "
                                      f"{index!r}, but the file has {len(accessors)}; the file "
                                      "is corrupt: re-export it")
-            mode = prim.get("mode", _TRIANGLES)
-            if not (type(mode) is int and mode in _SURFACE_MODES):
-                label = _MODE_NAMES.get(mode, f"mode {mode!r}") if type(mode) is int \
-                    else f"mode {mode!r}"
-                dropped[label] = dropped.get(label, 0) + 1
+            mode = prim.get("mode", _TRIANGLES)  # 0 to 6, checked above
+            if mode not in _SURFACE_MODES:
+                dropped[_MODE_NAMES[mode]] = dropped.get(_MODE_NAMES[mode], 0) + 1
         for label, count in dropped.items():
             notes.append(f"mesh '{_name(mesh, m)}': {count} primitive(s) of {label} left out "
                          "(no surface to bake)")

@@ -14,6 +14,7 @@ import numpy as np
 
 from .config import BakeConfig
 from .dilate import dilate_charts
+from .error_estimate import estimate_error, sample_texels, traced_pair
 from .errors import BakerError
 from .heightbuffer import BYTES_PER_CELL, HeightBuffer, buffer_grid, build_height_buffer
 from .horizon import (NEAR_FIELD_CELLS, NEAR_FIELD_MIN_CELLS, receiver_points,
@@ -80,6 +81,8 @@ class Work:
     notes: list[str] = field(default_factory=list)
     #: the seams stitched: edges, samples, mean step before and after
     seams: dict = field(default_factory=dict)
+    #: the error estimated against rays (baker.error_estimate): overall and per mesh
+    error: dict = field(default_factory=dict)
 
 
 def unwrap_atlas(work: Work, advance) -> dict:
@@ -227,6 +230,30 @@ def trace(work: Work, advance) -> dict:
     path = {"texels": len(index), "reasons": work.trace_reasons, "rays": found.rays,
             "inside_geometry": int(found.inside.sum())}
     return {"paths": {**work.paths, "rays": path}}
+
+
+def estimate(work: Work, advance) -> dict:
+    """Adds ``error``: the bake's error against rays, estimated on a stratified random
+    sample of its texels (:mod:`baker.error_estimate`)."""
+    opt, texels = work.config.estimate, work.texels
+    mesh = work.face_instance[texels.face]
+    chosen = sample_texels(mesh, opt.texels, opt.estimate_seed)
+    hybrid = work.config.shading.method == "hybrid"
+    first, second, inside, rays = traced_pair(
+        work.ray_scene, work.face_cross, texels.position[chosen], texels.normal[chosen],
+        work.texel_ids[chosen], opt.estimate_samples, work.config.sky.weighting,
+        work.config.rays.max_distance if hybrid else None, opt.estimate_seed, work.epsilon)
+    keep = ~inside & ~work.inside[chosen]
+    visibility = work.channels["visibility"][chosen]
+
+    def estimated(where):
+        return estimate_error(visibility[where], first[where], second[where],
+                              opt.estimate_seed).to_dict()
+
+    meshes = {inst.name: estimated(keep & (mesh[chosen] == i))
+              for i, inst in enumerate(work.scene.instances) if (mesh[chosen] == i).any()}
+    return {"error": {"overall": estimated(keep), "meshes": meshes,
+                      "samples": opt.estimate_samples, "rays": rays}}
 
 
 def occlusion_textures(work: Work, advance) -> dict:

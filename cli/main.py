@@ -248,6 +248,12 @@ def _bake(args) -> int:
         print(f"baked {report['texels']['baked']} texels on {report['atlas']['pages']} page(s) "
               f"({report['texels']['covered']} covered); visibility mean {vis['mean']:.3f}, "
               f"min {vis['min']:.3f}, max {vis['max']:.3f}")
+        error = report["error_estimate"].get("overall")
+        if error and error["texels"]:
+            print(f"estimated error against rays ({error['texels']} texels, "
+                  f"{report['error_estimate']['samples']} rays each): RMSE {error['rmse']:.4f} "
+                  f"(95%: {error['rmse_low']:.4f} to {error['rmse_high']:.4f}), mean |d| at "
+                  f"most {error['mean_abs']:.4f}")
         for name in [*report["files"]["exr"], report["files"]["glb"],
                      *report["files"].get("preview", []), report["files"]["report"]]:
             print(f"wrote {out / name}")
@@ -298,10 +304,14 @@ def _preview(args) -> int:
     if not size or not all(16 <= int(n) <= 8192 for n in size.groups()):
         raise ConfigError(f"--size {args.size}: expected WIDTHxHEIGHT, each 16 to 8192 "
                           "pixels, e.g. --size 640x480")
+    if not np.isfinite(args.azimuth):
+        raise ConfigError(f"--azimuth {args.azimuth:g}: expected a finite number of degrees")
     if not (-90 < args.elevation < 90):
         raise ConfigError(f"--elevation {args.elevation:g}: expected degrees between -90 and "
                           "90 (exclusive)")
     targets = [Path(p) for p in (args.out, args.atlas) if p is not None]
+    if len(targets) == 2 and targets[0].resolve() == targets[1].resolve():
+        raise ConfigError(f"--atlas {args.atlas}: the same file as -o; name two files")
     for target in targets:
         _check_picture_target(target, args.scene)
     with tempfile.TemporaryDirectory(prefix="baker-preview-") as scratch:

@@ -45,7 +45,7 @@ def test_report_lists_stages_and_counts(demo_bake):
     result, out = demo_bake
     report = json.loads((out / "demo.bake.json").read_text())
     assert list(report["seconds"]) == ["unwrap", "rasterise", "covered", "height buffer",
-                                       "search", "dilate", "seams", "export"]
+                                       "search", "estimate", "dilate", "seams", "export"]
     assert report["texels"]["baked"] == len(result.texels)
     assert report["texels"]["covered"] == int(result.covered.sum()) > 0
     assert report["files"]["exr"] == [page_file(out).name]

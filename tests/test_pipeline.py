@@ -21,8 +21,8 @@ def test_stages_run_in_order_and_report_progress():
     events = []
     bake(shapes.demo_scene(), progress=events.append)
     starts = [e.stage for e in events if e.kind == "start"]
-    assert starts == ["unwrap", "rasterise", "covered", "height buffer", "search", "dilate",
-                      "seams"]
+    assert starts == ["unwrap", "rasterise", "covered", "height buffer", "search", "estimate",
+                      "dilate", "seams"]
     ends = [e for e in events if e.kind == "end"]
     assert [e.stage for e in ends] == starts and all(e.seconds >= 0 for e in ends)
     progress = [e for e in events if e.kind == "progress"]
@@ -99,11 +99,11 @@ def test_bakes_over_a_memory_bound_are_refused_before_any_work():
 
 
 @pytest.mark.parametrize("method,out,stages", [
-    ("horizon", False, ["unwrap", "rasterise", "covered", "height buffer", "search", "dilate",
-                        "seams"]),
+    ("horizon", False, ["unwrap", "rasterise", "covered", "height buffer", "search",
+                        "estimate", "dilate", "seams"]),
     ("embree", False, ["unwrap", "rasterise", "covered", "rays", "dilate", "seams"]),
     ("hybrid", True, ["unwrap", "rasterise", "covered", "height buffer", "search", "rays",
-                      "dilate", "seams", "export"]),
+                      "estimate", "dilate", "seams", "export"]),
 ])
 def test_stages_are_declared_up_front_and_counted(tmp_path, method, out, stages):
     events = []

@@ -113,6 +113,8 @@ def test_cli_preview_writes_the_view_and_the_sheet(demo_glb, tmp_path):
     (["-o", "{t}/view.png", "--elevation", "90"], "--elevation 90: expected degrees"),
     (["-o", "{t}/nowhere/view.png"], "nowhere: no such folder for the picture"),
     (["{t}/missing.glb", "-o", "{t}/view.png"], "missing.glb: no such file"),
+    (["-o", "{t}/view.png", "--atlas", "{t}/view.png"], "the same file as -o; name two files"),
+    (["-o", "{t}/view.png", "--azimuth", "inf"], "--azimuth inf: expected a finite number"),
 ])
 def test_cli_preview_refuses_bad_input_in_one_line(tmp_path, args, message):
     (tmp_path / "mine.png").write_bytes(b"the user's own picture")

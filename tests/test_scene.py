@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import trimesh
@@ -156,9 +158,30 @@ def test_lines_skins_and_morph_targets_are_noted(tmp_path):
     (lambda b: b.node("ghost", 5), "node 'ghost' names mesh 5, but the file has 1 meshes"),
     (lambda b: b.document["meshes"][0]["primitives"][0].update(indices=9),
      "mesh 'quad' names accessor 9, but the file has 2"),
+    (lambda b: b.document["meshes"][0]["primitives"][0].update(material=8),
+     "mesh 'quad' names material 8, but the file has 0"),
+    (lambda b: b.document["nodes"][0].update(skin=3), "node 'quad' names skin 3, but the file "
+     "has 0"),
+    (lambda b: b.document["nodes"][0].update(children=1),
+     "node 'quad' has children 1, not a list"),
+    (lambda b: b.document["nodes"][0].update(rotation=[0, 0, 0, 0]),
+     "node 'quad' has the rotation (0, 0, 0, 0), no unit quaternion"),
+    (lambda b: b.document["meshes"][0].update(primitives=[]), "mesh 'quad' has no primitives"),
+    (lambda b: b.document["meshes"][0]["primitives"][0].update(mode=42),
+     "mesh 'quad' has a primitive of mode 42, not a glTF one (0 to 6)"),
+    # a negative stride read memory before the buffer (a crash, or its bytes baked)
+    (lambda b: b.document["bufferViews"][0].update(byteStride=-12),
+     "mesh 'quad' cannot be read (buffer view 0 or its accessor has a byte offset, length "
+     "or stride that is not a count of bytes)"),
+    (lambda b: b.document["bufferViews"][0].update(byteStride=7),
+     "mesh 'quad' cannot be read (buffer view 0's byteStride 7 is shorter than its elements "
+     "(12 bytes))"),
+    (lambda b: b.document["accessors"][0].update(type="VEC7"),
+     "mesh 'quad' cannot be read (accessor 0 has componentType 5126 and type 'VEC7', not "
+     "glTF's)"),
 ])
 def test_references_to_nothing_are_refused(tmp_path, edit, message):
-    with pytest.raises(SceneError, match=f"quad.glb: {message}; the file is corrupt"):
+    with pytest.raises(SceneError, match=re.escape(f"quad.glb: {message}; the file is corrupt")):
         load_scene(_quad_file(tmp_path, edit))
 
 
@@ -168,3 +191,24 @@ def test_triangle_indices_past_the_vertices_are_refused(tmp_path, index):
     with pytest.raises(SceneError, match=f"mesh 'quad' has a triangle index {index} outside "
                                          "its 4 vertices; the file is corrupt"):
         load_scene(_quad_file(tmp_path, faces=((0, 1, index), (0, 2, 3))))
+
+
+def test_a_node_that_flattens_its_mesh_bakes():
+    """scale (1, 1, 0) (a decal, a shadow card) made the normals' inverse transpose a
+    traceback: the cofactor matrix has no inverse to take."""
+    from baker.scene import MeshInstance
+
+    inst = MeshInstance(name="flat", mesh_name="flat", vertices=np.eye(3), faces=np.array(
+        [[0, 1, 2]]), to_world=np.diag([1.0, 1.0, 0.0, 1.0]), normals=np.eye(3))
+    normals = inst.world_normals()
+    np.testing.assert_allclose(normals, [[0, 0, 0], [0, 0, 0], [0, 0, 1]])
+
+
+def test_a_scene_far_from_the_origin_is_refused(tmp_path):
+    from baker.errors import BakerError
+    from baker.pipeline import bake
+
+    scene = load_scene(_quad_file(tmp_path, lambda b: b.document["nodes"][0].update(
+        translation=[1e20, 0, 0])))
+    with pytest.raises(BakerError, match="the scene reaches 1e\\+20 m from the origin"):
+        bake(scene)
