@@ -227,7 +227,10 @@ def trace(work: Work, advance) -> dict:
         opt.seed, work.epsilon, progress=advance)
     work.channels["visibility"][index] = found.visibility
     work.inside[index] = found.inside
+    # rays + known_blocked = texels x samples: a direction below the horizon (or, for
+    # solid_angle, below the tangent plane) is blocked without tracing it
     path = {"texels": len(index), "reasons": work.trace_reasons, "rays": found.rays,
+            "known_blocked": len(index) * opt.samples - found.rays,
             "inside_geometry": int(found.inside.sum())}
     return {"paths": {**work.paths, "rays": path}}
 

@@ -118,3 +118,13 @@ def test_hybrid_traces_what_the_search_cannot_answer():
     # the rays find the ground inside the building inside (dilated over, as Embree does);
     # the rest were under the buffer's conservative solid only (a wall's foot by its eave)
     assert 0 < hybrid.report["texels"]["inside_geometry"] < reasons["inside solid"]
+
+
+def test_the_report_counts_every_direction_traced_or_known_blocked():
+    """Embree reported fewer rays than texels x samples (42.9 M for 251 k x 256 on delft):
+    a wall's directions below the horizon are blocked without a ray, now counted apart."""
+    result = bake(shapes.demo_scene(), config_from_overrides({"method": "embree",
+                                                              "samples": 16}))
+    rays = result.report["paths"]["rays"]
+    assert rays["rays"] + rays["known_blocked"] == len(result.texels) * 16
+    assert rays["known_blocked"] > 0  # the walls see half their hemisphere below the horizon
