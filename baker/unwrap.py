@@ -27,7 +27,7 @@ import numpy as np
 from .errors import UnwrapError
 
 # bump when the cached layout's meaning changes
-_CACHE_VERSION = "3"
+_CACHE_VERSION = "4"
 
 
 @dataclass
@@ -199,7 +199,10 @@ def _run_xatlas(arrays, texels_per_unit, max_page_size, padding):
         pack.texels_per_unit = texels_per_unit
         pack.padding = padding
         pack.bilinear = True
-        pack.blockAlign = True
+        # xatlas rounds each chart up to whole texels; block alignment (for 4x4-block
+        # texture compression, which lightmaps here do not use) rounded it further, to
+        # 4 texels with the padding: delft at 1 texel/m came out at 1.44, now 1.11
+        pack.blockAlign = False
         pack.resolution = resolution
         atlas.generate(chart, pack)
         return atlas

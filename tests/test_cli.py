@@ -61,7 +61,7 @@ def test_delft_bake_with_config_and_overrides(tmp_path):
     assert report["settings"]["horizon"]["directions"] == 8
     assert report["settings"]["sky"]["weighting"] == "solid_angle"
     assert report["settings"]["output"]["exr_dtype"] == "float"
-    assert report["texels"]["baked"] > 500000 and len(report["meshes"]) == 7
+    assert report["texels"]["baked"] > 400000 and len(report["meshes"]) == 7
     assert (out / "delft.glb").stat().st_size > 100000
     # a second bake of the same scene reuses the cached unwrap
     proc = run("bake", DATA / "delft.glb", "-o", out, "--set", "directions=4", cwd=tmp_path)

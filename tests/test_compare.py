@@ -112,7 +112,7 @@ def test_compare_two_configs_and_refuse_different_texels(tmp_path):
                cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((tmp_path / "k" / "delft.compare.json").read_text())
-    assert summary["labels"] == ["a", "b"] and summary["errors"]["overall"]["texels"] > 500000
+    assert summary["labels"] == ["a", "b"] and summary["errors"]["overall"]["texels"] > 400000
     proc = run("compare", "-o", tmp_path / "bad", "--against-set", "texels_per_unit=3",
                cwd=tmp_path)
     assert proc.returncode == 2

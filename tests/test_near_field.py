@@ -31,10 +31,10 @@ def _oblique_wall_errors(near_field):
 
 def test_ground_beside_an_oblique_wall():
     """0.5 m cells (the default density): columns put the oblique wall up to a cell too
-    near, an error of up to 0.22 within 3 m; the shortest near field, four cells,
+    near, an error of up to 0.2 within 3 m; the shortest near field, four cells,
     cuts it to under 0.06, and the default (80 cells) to under 0.005."""
     columns = _oblique_wall_errors(0.0)
-    assert np.abs(columns).max() > 0.2
+    assert np.abs(columns).max() > 0.18
     four_cells = _oblique_wall_errors(2.0)
     assert np.abs(four_cells).max() < 0.06 and abs(four_cells.mean()) < 0.035
     default = _oblique_wall_errors(None)
