@@ -161,24 +161,28 @@ def seam_step(values: np.ndarray, samples: SeamSamples) -> float:
     return float(np.abs(a - b).mean())
 
 
-def stitch(values: np.ndarray, samples: SeamSamples, iterations: int = 200) -> np.ndarray:
-    """Texel values with the seams closed (see the module notes); a copy.
+def stitch(values: np.ndarray, samples: SeamSamples,
+           iterations: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """The seams closed (see the module notes): which texels change, and to what.
 
     Parameters
     ----------
     values : (N, C) float
-        Every atlas texel's values (flat, as :class:`SeamSamples` indexes them).
+        Every atlas texel's values (flat, as :class:`SeamSamples` indexes them;
+        only the texels the samples read are read).
     samples : SeamSamples
     iterations : int
         Conjugate-gradient steps at most.
 
     Returns
     -------
-    (N, C) float64; texels no seam sample touches are unchanged, bit for bit.
+    touched : (T,) int64
+        The texels the seam samples read, sorted; no other texel changes.
+    stitched : (T, C) float64
+        Their new values.
     """
-    out = np.array(values, np.float64)
     if len(samples) == 0:
-        return out
+        return np.zeros(0, np.int64), np.zeros((0, values.shape[1]))
     touched, local = np.unique(np.concatenate([samples.texels_a, samples.texels_b], axis=1),
                                return_inverse=True)
     local = local.reshape(len(samples), 8)
@@ -187,13 +191,11 @@ def stitch(values: np.ndarray, samples: SeamSamples, iterations: int = 200) -> n
 
     def normal(x):  # (C^T C + weight I) x, C the (S, n) seam differences
         residual = np.einsum("sk,skc->sc", weights, x[local])
-        back = np.zeros_like(x)
-        for c in range(x.shape[1]):
-            back[:, c] = np.bincount(local.ravel(), (weights[..., None] * residual[:, None, :]
-                                                     )[..., c].ravel(), minlength=n)
+        back = np.stack([np.bincount(local.ravel(), (weights * residual[:, c:c + 1]).ravel(),
+                                     minlength=n) for c in range(x.shape[1])], axis=1)
         return back + HOLD_WEIGHT * x
 
-    start = out[touched]
+    start = np.asarray(values[touched], np.float64)
     rhs = HOLD_WEIGHT * start
     x = start.copy()
     r = rhs - normal(x)
@@ -201,7 +203,7 @@ def stitch(values: np.ndarray, samples: SeamSamples, iterations: int = 200) -> n
     rr = (r * r).sum(axis=0)
     scale = np.maximum((rhs * rhs).sum(axis=0), 1e-300)
     for _ in range(iterations):
-        if np.all(rr <= 1e-16 * scale):
+        if np.all(rr <= 1e-8 * scale):  # a relative residual of 1e-4: below 8 bits
             break
         q = normal(p)
         alpha = rr / np.maximum((p * q).sum(axis=0), 1e-300)
@@ -210,5 +212,4 @@ def stitch(values: np.ndarray, samples: SeamSamples, iterations: int = 200) -> n
         rr_next = (r * r).sum(axis=0)
         p = r + rr_next / np.maximum(rr, 1e-300) * p
         rr = rr_next
-    out[touched] = x
-    return out
+    return touched, x

@@ -306,20 +306,30 @@ def stitch_seams(work: Work, advance) -> dict:
     replaces ``pages`` and adds ``seams``, the step across them before and after."""
     atlas, pages = work.atlas, work.pages
     samples = seam_samples(work.scene.instances, atlas.meshes, atlas.width, atlas.height)
-    names = [n for n in pages if n != "lightmap"]
-    flat = np.concatenate([pages["lightmap"][..., :3].reshape(-1, 3)]
-                          + [pages[n].reshape(-1, 1) for n in names], axis=1)
-    visibility = 3 + names.index("visibility")
-    before = seam_step(flat[:, visibility], samples)
-    flat = stitch(flat, samples).astype(np.float32)
-    lightmap = pages["lightmap"].copy()
-    lightmap[..., :3] = flat[:, :3].reshape(lightmap.shape[:-1] + (3,))
-    stitched = {"lightmap": lightmap, **{n: flat[:, 3 + c].reshape(pages[n].shape)
-                                         for c, n in enumerate(names)}}
+    # flat views of the RGB and of every channel's page, as the samples index texels
+    stitched = {name: page.copy() for name, page in pages.items()}
+    columns = [stitched["lightmap"].reshape(-1, 4)[:, c] for c in range(3)] + [
+        stitched[name].reshape(-1) for name in stitched if name != "lightmap"]
+    visibility = stitched["visibility"].reshape(-1)
+    before = seam_step(visibility, samples)
+    touched, values = stitch(_Columns(columns), samples)
+    for c, column in enumerate(columns):
+        column[touched] = values[:, c]
     return {"pages": stitched,
             "seams": {"edges": samples.edges, "samples": len(samples),
-                      "step_before": before,
-                      "step_after": seam_step(flat[:, visibility], samples)}}
+                      "step_before": before, "step_after": seam_step(visibility, samples)}}
+
+
+class _Columns:
+    """Rows of several flat arrays side by side, read by index: ``columns[index]`` is
+    (len(index), C), without stacking the whole atlas."""
+
+    def __init__(self, columns):
+        self.columns = columns
+        self.shape = (len(columns[0]), len(columns))
+
+    def __getitem__(self, index):
+        return np.stack([c[index] for c in self.columns], axis=1)
 
 
 def check_memory(scene: Scene, world: list[np.ndarray], lo: np.ndarray, hi: np.ndarray,
