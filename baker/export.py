@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 import re
 
-import numpy as np
-
 from . import __version__
 from .publish import Publication, content_pattern
 
@@ -66,13 +64,13 @@ def write_previews(glb, path_of) -> list[str]:
     by its lightmap) and ``atlas.png`` (:func:`~baker.preview.contact_sheet`) at
     ``path_of(name)``; returns the names of the files written."""
     from .images import encode_png
-    from .preview import contact_sheet, framing_camera, lightmap_view, read_lightmapped
+    from .preview import (contact_sheet, framing_camera, lightmap_view, read_lightmapped,
+                          view_picture)
 
     lightmapped = read_lightmapped(glb)
-    view = lightmap_view(lightmapped, framing_camera(*lightmapped.bounds))
-    rgba = np.dstack([np.nan_to_num(view)] * 3 + [~np.isnan(view)])
+    view = view_picture(lightmap_view(lightmapped, framing_camera(*lightmapped.bounds)))
     written = []
-    for name, image in (("preview.png", rgba), ("atlas.png", contact_sheet(lightmapped))):
+    for name, image in (("preview.png", view), ("atlas.png", contact_sheet(lightmapped))):
         path = path_of(name)
         path.write_bytes(encode_png(image))
         written.append(path.name)

@@ -152,20 +152,27 @@ def _wrapped(index: np.ndarray, size: int, mode: int) -> np.ndarray:
     return np.clip(index, 0, size - 1)
 
 
-def sample_bilinear(image: np.ndarray, uv: np.ndarray, wrap_s: int = CLAMP_TO_EDGE,
-                    wrap_t: int = CLAMP_TO_EDGE) -> np.ndarray:
-    """Bilinear samples of an (H, W) image at (N, 2) UVs, as a GPU samples a texture.
+def bilinear_footprint(uv: np.ndarray, width: int, height: int, wrap_s: int = CLAMP_TO_EDGE,
+                       wrap_t: int = CLAMP_TO_EDGE):
+    """The four texels a GPU reads for a bilinear sample at each of (N, 2) UVs, and
+    their weights: (xs, ys, weights), each (N, 4).
 
     UVs follow glTF: (0, 0) is the top-left corner of the image, texel
     centres are at half-integers of ``uv * size``.  ``wrap_s`` and ``wrap_t``
     are glTF sampler wrap modes (REPEAT, MIRRORED_REPEAT, CLAMP_TO_EDGE).
     """
-    height, width = image.shape
     x, y = uv[:, 0] * width - 0.5, uv[:, 1] * height - 0.5
     x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
     fx, fy = x - x0, y - y0
-    xs = [_wrapped(x0, width, wrap_s), _wrapped(x0 + 1, width, wrap_s)]
-    ys = [_wrapped(y0, height, wrap_t), _wrapped(y0 + 1, height, wrap_t)]
-    top = image[ys[0], xs[0]] * (1 - fx) + image[ys[0], xs[1]] * fx
-    bottom = image[ys[1], xs[0]] * (1 - fx) + image[ys[1], xs[1]] * fx
-    return top * (1 - fy) + bottom * fy
+    xs = _wrapped(np.stack([x0, x0 + 1, x0, x0 + 1], axis=1), width, wrap_s)
+    ys = _wrapped(np.stack([y0, y0, y0 + 1, y0 + 1], axis=1), height, wrap_t)
+    weights = np.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], axis=1)
+    return xs, ys, weights
+
+
+def sample_bilinear(image: np.ndarray, uv: np.ndarray, wrap_s: int = CLAMP_TO_EDGE,
+                    wrap_t: int = CLAMP_TO_EDGE) -> np.ndarray:
+    """Bilinear samples of an (H, W) image at (N, 2) glTF UVs, as a GPU samples a
+    texture (:func:`bilinear_footprint`)."""
+    xs, ys, weights = bilinear_footprint(uv, image.shape[1], image.shape[0], wrap_s, wrap_t)
+    return (image[ys, xs] * weights).sum(axis=1)

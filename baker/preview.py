@@ -194,6 +194,12 @@ def lightmap_view(lightmapped: LightmappedTriangles, camera: Camera) -> np.ndarr
     return image.reshape(camera.height, camera.width)
 
 
+def view_picture(view: np.ndarray) -> np.ndarray:
+    """(H, W, 4) RGBA of a :func:`lightmap_view`: grey visibility, transparent where
+    nothing is hit."""
+    return np.dstack([np.nan_to_num(view)] * 3 + [~np.isnan(view)])
+
+
 def _ray_barycentric(origin: np.ndarray, directions: np.ndarray, tri: np.ndarray) -> np.ndarray:
     """(N, 3) weights of the corners of each ray's hit triangle (Moller-Trumbore, float64)."""
     e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]

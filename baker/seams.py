@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .images import bilinear_footprint
+
 #: an edge whose two faces' shading normals differ by more than this at an end is a crease
 SMOOTH_DEGREES = 15.0
 #: how strongly texels are held to their baked values (relative to a seam sample's pull)
@@ -141,12 +143,7 @@ def _smooth(inst, uv, face_a, face_b, starts, ends) -> np.ndarray:
 def _footprint(uv: np.ndarray, page: np.ndarray, width: int, height: int):
     """Flat texel indices and weights of bilinear samples at glTF UVs (clamped at the
     page's edges, as the GLB's sampler is)."""
-    x, y = uv[:, 0] * width - 0.5, uv[:, 1] * height - 0.5
-    x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
-    fx, fy = x - x0, y - y0
-    xs = np.clip(np.stack([x0, x0 + 1, x0, x0 + 1], axis=1), 0, width - 1)
-    ys = np.clip(np.stack([y0, y0, y0 + 1, y0 + 1], axis=1), 0, height - 1)
-    weights = np.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], axis=1)
+    xs, ys, weights = bilinear_footprint(uv, width, height)
     return (page[:, None] * height + ys) * width + xs, weights
 
 
@@ -161,15 +158,16 @@ def seam_step(values: np.ndarray, samples: SeamSamples) -> float:
     return float(np.abs(a - b).mean())
 
 
-def stitch(values: np.ndarray, samples: SeamSamples,
+def stitch(columns, samples: SeamSamples,
            iterations: int = 200) -> tuple[np.ndarray, np.ndarray]:
     """The seams closed (see the module notes): which texels change, and to what.
 
     Parameters
     ----------
-    values : (N, C) float
-        Every atlas texel's values (flat, as :class:`SeamSamples` indexes them;
-        only the texels the samples read are read).
+    columns : sequence of C (N,) float arrays
+        Every atlas texel's values, one array per channel (flat, as
+        :class:`SeamSamples` indexes them; only the texels the samples read are
+        read).
     samples : SeamSamples
     iterations : int
         Conjugate-gradient steps at most.
@@ -182,7 +180,7 @@ def stitch(values: np.ndarray, samples: SeamSamples,
         Their new values.
     """
     if len(samples) == 0:
-        return np.zeros(0, np.int64), np.zeros((0, values.shape[1]))
+        return np.zeros(0, np.int64), np.zeros((0, len(columns)))
     touched, local = np.unique(np.concatenate([samples.texels_a, samples.texels_b], axis=1),
                                return_inverse=True)
     local = local.reshape(len(samples), 8)
@@ -195,7 +193,7 @@ def stitch(values: np.ndarray, samples: SeamSamples,
                                      minlength=n) for c in range(x.shape[1])], axis=1)
         return back + HOLD_WEIGHT * x
 
-    start = np.asarray(values[touched], np.float64)
+    start = np.stack([np.asarray(c[touched], np.float64) for c in columns], axis=1)
     rhs = HOLD_WEIGHT * start
     x = start.copy()
     r = rhs - normal(x)

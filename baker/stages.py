@@ -312,24 +312,12 @@ def stitch_seams(work: Work, advance) -> dict:
         stitched[name].reshape(-1) for name in stitched if name != "lightmap"]
     visibility = stitched["visibility"].reshape(-1)
     before = seam_step(visibility, samples)
-    touched, values = stitch(_Columns(columns), samples)
+    touched, values = stitch(columns, samples)
     for c, column in enumerate(columns):
         column[touched] = values[:, c]
     return {"pages": stitched,
             "seams": {"edges": samples.edges, "samples": len(samples),
                       "step_before": before, "step_after": seam_step(visibility, samples)}}
-
-
-class _Columns:
-    """Rows of several flat arrays side by side, read by index: ``columns[index]`` is
-    (len(index), C), without stacking the whole atlas."""
-
-    def __init__(self, columns):
-        self.columns = columns
-        self.shape = (len(columns[0]), len(columns))
-
-    def __getitem__(self, index):
-        return np.stack([c[index] for c in self.columns], axis=1)
 
 
 def check_memory(scene: Scene, world: list[np.ndarray], lo: np.ndarray, hi: np.ndarray,

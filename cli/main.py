@@ -298,7 +298,8 @@ def _preview(args) -> int:
 
     from baker.atomic import write_bytes_atomic
     from baker.images import encode_png
-    from baker.preview import contact_sheet, framing_camera, lightmap_view, read_lightmapped
+    from baker.preview import (contact_sheet, framing_camera, lightmap_view, read_lightmapped,
+                               view_picture)
 
     size = re.fullmatch(r"\s*(\d{1,5})\s*[xX]\s*(\d{1,5})\s*", args.size)
     if not size or not all(16 <= int(n) <= 8192 for n in size.groups()):
@@ -328,7 +329,7 @@ def _preview(args) -> int:
         camera = framing_camera(*lightmapped.bounds, int(size[1]), int(size[2]),
                                 azimuth=args.azimuth, elevation=args.elevation)
         view = lightmap_view(lightmapped, camera)
-    pictures = {Path(args.out): np.dstack([np.nan_to_num(view)] * 3 + [~np.isnan(view)])}
+    pictures = {Path(args.out): view_picture(view)}
     if args.atlas:
         pictures[Path(args.atlas)] = contact_sheet(lightmapped)
     for target, image in pictures.items():

@@ -66,7 +66,7 @@ def test_stitch_closes_a_two_texel_seam_exactly_enough():
     samples = SeamSamples(texels_a=np.array([[0, 0, 0, 0]]), texels_b=np.array([[1, 1, 1, 1]]),
                           weights_a=np.array([[1.0, 0, 0, 0]]),
                           weights_b=np.array([[1.0, 0, 0, 0]]), edges=1)
-    touched, out = stitch(np.array([[0.2], [0.8], [0.5]]), samples)
+    touched, out = stitch([np.array([0.2, 0.8, 0.5])], samples)
     # minimising (a - b)^2 + w ((a - 0.2)^2 + (b - 0.8)^2): a and b end 0.6 w / (2 + w) apart
     gap = 0.6 * HOLD_WEIGHT / (2 + HOLD_WEIGHT)
     assert touched.tolist() == [0, 1]
