@@ -107,7 +107,6 @@ def compare_bakes(a: BakeResult, b: BakeResult, labels: tuple[str, str] = ("a", 
                          "the same scene and atlas settings")
     difference = b.channels[channel] - a.channels[channel]
     valid = compared_texels(a, b)
-    covered = a.covered
     return {
         "labels": list(labels),
         "channel": channel,
@@ -115,13 +114,34 @@ def compare_bakes(a: BakeResult, b: BakeResult, labels: tuple[str, str] = ("a", 
         "seconds": {labels[0]: float(sum(a.report["seconds"].values())),
                     labels[1]: float(sum(b.report["seconds"].values()))},
         "excluded_inside_geometry": int((~valid).sum()),
-        "errors": {
-            "overall": error_stats(difference[valid]),
-            "height_field": error_stats(difference[valid & ~covered]),
-            "covered": error_stats(difference[valid & covered]),
-            "meshes": {inst.name: error_stats(difference[valid & (a.instance == i)])
-                       for i, inst in enumerate(a.scene.instances)},
-        },
+        "errors": error_groups(difference, valid, a.covered, a.instance,
+                               [inst.name for inst in a.scene.instances]),
+    }
+
+
+def error_groups(difference: np.ndarray, valid: np.ndarray, covered: np.ndarray,
+                 instance: np.ndarray, names: list[str]) -> dict:
+    """:func:`error_stats` of the texels ``valid`` selects, overall and per group.
+
+    Parameters
+    ----------
+    difference : (N,) float64, b - a per texel
+    valid, covered : (N,) bool
+        Texels compared; texels with geometry straight above them.
+    instance : (N,) int, each texel's index into ``names``
+    names : list of str, the mesh instances' names
+
+    Returns
+    -------
+    dict with ``overall``, ``height_field`` (not covered), ``covered`` and
+    ``meshes`` (name -> stats).
+    """
+    return {
+        "overall": error_stats(difference[valid]),
+        "height_field": error_stats(difference[valid & ~covered]),
+        "covered": error_stats(difference[valid & covered]),
+        "meshes": {name: error_stats(difference[valid & (instance == i)])
+                   for i, name in enumerate(names)},
     }
 
 

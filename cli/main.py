@@ -5,6 +5,8 @@
                   [--against-set KEY=VALUE ...]
     baker preview [SCENE_OR_GLB] -o VIEW.png [--atlas SHEET.png] [--size WxH]
                   [--azimuth DEG] [--elevation DEG] [--config FILE] [--set ...]
+    baker tradeoff [SCENE] -o OUT [--config FILE] [--set ...] [--grid GRID.yaml]
+                   [--reference-config FILE] [--reference-set KEY=VALUE ...]
 
 User mistakes print one line, ``baker: error: ...``, and exit 2; Ctrl-C
 exits 130.  Everything the core needs is validated here, at the edge.
@@ -81,6 +83,28 @@ def _parser() -> argparse.ArgumentParser:
                          metavar="KEY=VALUE", help="override a setting of the second bake only "
                          "(without either option the second bake is the first with "
                          "method=embree)")
+    tradeoff = sub.add_parser("tradeoff", help="bake a scene over a grid of settings and "
+                                               "measure each against a reference bake")
+    tradeoff.add_argument("scene", nargs="?",
+                          help="glTF/GLB, OBJ or PLY file (default: built-in demo)")
+    tradeoff.add_argument("-o", "--out", required=True, help="output folder")
+    tradeoff.add_argument("--config", help="YAML configuration of what the grid does not sweep")
+    tradeoff.add_argument("--set", dest="overrides", action="append", default=[],
+                          metavar="KEY=VALUE", help="override a setting of every bake")
+    tradeoff.add_argument("--grid", help="YAML list of series to sweep, e.g. "
+                                         "[{method: horizon, directions: [8, 16, 32]}] "
+                                         "(default: the built-in grid, docs/tradeoff.md)")
+    tradeoff.add_argument("--reference-config", help="YAML file of the reference bake "
+                                                     "(default: Embree, 4096 rays)")
+    tradeoff.add_argument("--reference-set", dest="reference_overrides", action="append",
+                          default=[], metavar="KEY=VALUE",
+                          help="override a setting of the reference, e.g. "
+                               "--reference-set samples=1024")
+    tradeoff.add_argument("--repeat", type=int, default=1,
+                          help="bakes per point, timed by the fastest (1)")
+    tradeoff.add_argument("--no-cache", action="store_true",
+                          help="do not reuse cached unwraps or the cached reference")
+    tradeoff.add_argument("-q", "--quiet", action="store_true", help="print only errors")
     return parser
 
 
@@ -132,24 +156,25 @@ def _parse_yaml(text: str, where: str):
                           "one") from None
 
 
-def load_config(path: str | None, overrides: list[str], flag: str = "--set") -> BakeConfig:
-    """Read the YAML file and the overrides into one validated config; errors name the
-    overrides by ``flag`` (the option they came from)."""
-    data = {}
-    if path is not None:
-        try:
-            raw = Path(path).read_bytes()
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read config ({exc.strerror})") from None
-        if len(raw) > MAX_CONFIG_BYTES:
-            raise ConfigError(f"{path}: {len(raw):,} bytes is too large for a config "
-                              f"(at most {MAX_CONFIG_BYTES:,})")
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}); save the config "
-                              "as UTF-8") from None
-        data = _parse_yaml(text, path)
+def _read_yaml_file(path: str, what: str = "config"):
+    """The YAML document in ``path`` (a config or a grid), or a one-line ConfigError."""
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read {what} ({exc.strerror})") from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"{path}: {len(raw):,} bytes is too large for a {what} "
+                          f"(at most {MAX_CONFIG_BYTES:,})")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}); save the {what} "
+                          "as UTF-8") from None
+    return _parse_yaml(text, path)
+
+
+def _parsed_overrides(overrides: list[str], flag: str) -> dict:
+    """``["KEY=VALUE", ...]`` from option ``flag`` -> ``{KEY: value}``, values read as YAML."""
     parsed = {}
     for item in overrides:
         key, sep, value = item.partition("=")
@@ -159,6 +184,14 @@ def load_config(path: str | None, overrides: list[str], flag: str = "--set") -> 
             raise ConfigError(f"{flag} {item}: no value; give one ({flag} {key.strip()}=null "
                               "for the default)")
         parsed[key.strip()] = _parse_yaml(value, f"{flag} {key.strip()}")
+    return parsed
+
+
+def load_config(path: str | None, overrides: list[str], flag: str = "--set") -> BakeConfig:
+    """Read the YAML file and the overrides into one validated config; errors name the
+    overrides by ``flag`` (the option they came from)."""
+    data = {} if path is None else _read_yaml_file(path)
+    parsed = _parsed_overrides(overrides, flag)
     source = path or "config"
     if parsed:
         if data is not None and not isinstance(data, dict):
@@ -293,6 +326,53 @@ def _compare(args) -> int:
     return 0
 
 
+def _tradeoff(args) -> int:
+    from baker.tradeoff import PointDone, reference_config, tradeoff_file
+
+    if not 1 <= args.repeat <= 100:
+        raise ConfigError(f"--repeat {args.repeat}: expected 1 to 100 bakes per point")
+    config = load_config(args.config, args.overrides)
+    grid = _read_yaml_file(args.grid, "grid") if args.grid else None
+    if args.reference_config:
+        reference = load_config(args.reference_config,
+                                args.overrides + args.reference_overrides, "--reference-set")
+    else:
+        reference = reference_config(config, _parsed_overrides(args.reference_overrides,
+                                                               "--reference-set"))
+    reference_lines = _Progress(sys.stderr, prefix="reference: ")
+
+    def progress(label, event):
+        # the stages of the reference, which may take minutes; one line per point
+        if not isinstance(event, PointDone):
+            if label == "reference":
+                reference_lines(event)
+        elif event.index == 0:
+            where = "from the cache" if event.row["cached"] else "baked"
+            print(f"reference {where} ({event.row['seconds']:.1f} s)", file=sys.stderr)
+        else:
+            rmse = event.row["errors"]["overall"].get("rmse", float("nan"))
+            print(f"[{event.index}/{event.count}] {label}: {event.row['seconds']:.2f} s, "
+                  f"RMSE {rmse:.4f}", file=sys.stderr, flush=True)
+
+    summary = tradeoff_file(args.scene, config, args.out, grid=grid, reference=reference,
+                            grid_source=args.grid or "grid", cache_dir=_cache_dir(args),
+                            repeat=args.repeat,
+                            progress=None if args.quiet else progress)
+    if not args.quiet:
+        print("Pareto front (seconds, RMSE):")
+        for row in sorted((r for r in summary["points"] if r["pareto"]),
+                          key=lambda r: r["seconds"]):
+            print(f"  {row['seconds']:8.2f} s  {row['errors']['overall']['rmse']:.4f}  "
+                  f"{row['label']}")
+        if "png" not in summary["files"]:
+            print("baker: note: no plot: it needs matplotlib (pip install 'baker[plot]')",
+                  file=sys.stderr)
+        out = Path(args.out)
+        for name in summary["files"].values():
+            print(f"wrote {out / name}")
+    return 0
+
+
 def _preview(args) -> int:
     import tempfile
 
@@ -379,6 +459,8 @@ def main(argv: list[str] | None = None) -> int:
             return _compare(args)
         if args.command == "preview":
             return _preview(args)
+        if args.command == "tradeoff":
+            return _tradeoff(args)
     except BakerError as exc:
         print(f"baker: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
