@@ -76,8 +76,10 @@ class ShadingOptions(_Checked):
     """Which bake computes the sky visibility."""
 
     method: str = field(default="horizon", metadata=_choice(
-        "horizon", "embree", "hybrid",
-        doc="horizon search, Embree rays, or the search with rays for covered texels"))
+        "horizon", "embree", "hybrid", "auto",
+        doc="horizon search, Embree rays, the search with rays for covered texels, or the "
+            "cheapest of horizon and embree settings that the error estimate says meets "
+            "quality.target_rmse on this scene"))
 
 
 @dataclass(frozen=True)
@@ -147,6 +149,15 @@ class EstimateOptions(_Checked):
 
 
 @dataclass(frozen=True)
+class QualityOptions(_Checked):
+    """The error budget of ``shading.method: auto`` (baker.auto_method)."""
+
+    target_rmse: float = field(default=0.02, metadata=_number(
+        0.0, 1.0, lo_open=True, doc="largest RMSE against rays that auto may choose settings "
+        "for, by the upper end of the estimate's 95% interval"))
+
+
+@dataclass(frozen=True)
 class SkyOptions(_Checked):
     """The sky being integrated over the horizon profile."""
 
@@ -185,6 +196,7 @@ class BakeConfig:
     sky: SkyOptions = field(default_factory=SkyOptions)
     output: OutputOptions = field(default_factory=OutputOptions)
     estimate: EstimateOptions = field(default_factory=EstimateOptions)
+    quality: QualityOptions = field(default_factory=QualityOptions)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict (JSON/YAML ready)."""
@@ -202,6 +214,7 @@ SECTIONS: dict[str, type] = {
     "sky": SkyOptions,
     "output": OutputOptions,
     "estimate": EstimateOptions,
+    "quality": QualityOptions,
 }
 
 #: bare key -> section, for ``--set key=value``

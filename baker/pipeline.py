@@ -4,10 +4,12 @@
     unwrap           atlas                             every bake
     rasterise        texels, per-face arrays           every bake
     covered          covered, searched/traced texels   every bake
-    height buffer    buffer                            horizon, hybrid
-    search           visibility of searched texels,    horizon, hybrid
+    height buffer    buffer                            horizon, hybrid, auto
+    choose           the method and settings baked     auto
+    search           visibility of searched texels,    horizon, hybrid, auto
                      texels the hybrid traces
-    rays             visibility of traced texels       embree, hybrid (texels it must trace)
+    rays             visibility of traced texels       embree, hybrid (texels it must trace),
+                                                       auto
     dilate           atlas pages                       every bake
     export           EXR pages and GLB                 bakes with an output folder
 
@@ -61,12 +63,16 @@ class Stage:
     applies: Callable[["stages.Work"], bool] = lambda work: True
 
 
+# method auto (resolved by the stage "choose") may take either path: it builds the
+# buffer to weigh the horizon search, and the search or the rays stage finds no texels
+
+
 def _searches(work: "stages.Work") -> bool:
-    return work.config.shading.method in ("horizon", "hybrid")
+    return work.config.shading.method in ("horizon", "hybrid", "auto")
 
 
 def _traces(work: "stages.Work") -> bool:
-    return work.config.shading.method in ("embree", "hybrid")
+    return work.config.shading.method in ("embree", "hybrid", "auto")
 
 
 def _has_occlusion_textures(work: "stages.Work") -> bool:
@@ -79,6 +85,7 @@ STAGES = (
     Stage("rasterise", stages.rasterise),
     Stage("covered", stages.find_covered),
     Stage("height buffer", stages.height_buffer, _searches),
+    Stage("choose", stages.choose_method, lambda work: work.config.shading.method == "auto"),
     Stage("search", stages.search, _searches),
     Stage("rays", stages.trace, _traces),
     Stage("estimate", stages.estimate, lambda work: work.config.shading.method != "embree"
@@ -221,7 +228,8 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
     with _numba_threads(threads):
         for stage in plan:
             vars(work).update(runner.run(stage.name, lambda advance: stage.run(work, advance)))
-    result = BakeResult(scene=scene, config=config, atlas=work.atlas, texels=work.texels,
+    # the config as baked: method auto's choice, not auto
+    result = BakeResult(scene=scene, config=work.config, atlas=work.atlas, texels=work.texels,
                         centre=work.centre, buffer=work.buffer, channels=work.channels,
                         covered=work.covered, inside=work.inside,
                         instance=work.face_instance[work.texels.face],

@@ -46,6 +46,8 @@ def bake_report(result, work, seconds: dict[str, float], files: dict | None = No
         "paths": _paths(work.paths, seconds),
         "seams": dict(work.seams),
         "error_estimate": dict(work.error),
+        # method auto's choice: the candidates weighed, their estimates, and why
+        **({"auto": dict(work.choice)} if work.choice else {}),
         "skipped_meshes": list(scene.skipped_meshes),
         "notes": list(scene.notes) + list(work.notes),
     }
@@ -67,7 +69,7 @@ def _paths(paths: dict[str, dict], seconds: dict[str, float]) -> dict[str, dict]
                           "bands_joined": info["bands_joined"],
                           "covered_in_solid": info["covered_in_solid"],
                           "seconds": seconds["search"] + seconds["height buffer"],
-                          "queries_per_second": info["queries"] / seconds["search"],
+                          "queries_per_second": info["queries"] / max(seconds["search"], 1e-9),
                           "height_buffer": info["height_buffer"]}
     if "rays" in paths:
         info = paths["rays"]

@@ -7,12 +7,15 @@ to the work.  :mod:`baker.pipeline` declares their order and runs them.
 
 from __future__ import annotations
 
+import dataclasses
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .config import BakeConfig
+from .auto_method import choose
+from .config import BakeConfig, EstimateOptions, ShadingOptions
 from .dilate import dilate_charts
 from .error_estimate import estimate_error, sample_texels, traced_pair
 from .errors import BakerError
@@ -83,6 +86,8 @@ class Work:
     seams: dict = field(default_factory=dict)
     #: the error estimated against rays (baker.error_estimate): overall and per mesh
     error: dict = field(default_factory=dict)
+    #: what method auto weighed and chose (baker.auto_method); empty otherwise
+    choice: dict = field(default_factory=dict)
 
 
 def unwrap_atlas(work: Work, advance) -> dict:
@@ -180,6 +185,71 @@ def height_buffer(work: Work, advance) -> dict:
     return {"buffer": buffer, "paths": {**work.paths, "horizon": {"height_buffer": info}}}
 
 
+def choose_method(work: Work, advance) -> dict:
+    """Resolves ``method: auto``: replaces ``config`` with the horizon or Embree settings
+    :mod:`baker.auto_method` measures to be cheapest for ``quality.target_rmse`` on this
+    scene, sets ``searched`` and ``traced`` for it, and adds ``choice`` (what was
+    weighed and why)."""
+    config, texels = work.config, work.texels
+    mesh = work.face_instance[texels.face]
+    chosen = sample_texels(mesh, config.estimate.texels or EstimateOptions().texels,
+                           config.estimate.estimate_seed)
+    position, normal = texels.position[chosen], texels.normal[chosen]
+    ids, weighting = work.texel_ids[chosen], config.sky.weighting
+    # seeds other than the ray bake's: an Embree candidate must not share its reference's rays
+    first, second, inside, _ = traced_pair(
+        work.ray_scene, work.face_cross, position, normal, ids,
+        config.estimate.estimate_samples, weighting, None, config.rays.seed + 1, work.epsilon)
+    scale = len(texels) / max(1, len(chosen))
+    weighed = []
+
+    def measure(candidate):
+        start = time.perf_counter()
+        if candidate.method == "horizon":
+            visibility, _ = texel_sky_visibility(
+                work.buffer, position, normal, texels.face_normal[chosen], ids,
+                candidate.settings["directions"], config.horizon.search, weighting,
+                surface_offset=work.epsilon)
+            keep = ~inside
+        else:
+            found = ray_sky_visibility(work.ray_scene, work.face_cross, position, normal, ids,
+                                       candidate.settings["samples"], weighting, None,
+                                       config.rays.seed, work.epsilon)
+            visibility, keep = found.visibility, ~inside & ~found.inside
+        candidate.predicted_seconds = (time.perf_counter() - start) * scale
+        candidate.estimate = estimate_error(visibility[keep], first[keep], second[keep],
+                                            config.estimate.estimate_seed)
+        weighed.append(candidate)
+        advance(len(weighed), 0)
+
+    # one texel each first: loading the compiled kernels is no candidate's cost
+    _, warm_up = position, slice(0, 1)
+    texel_sky_visibility(work.buffer, position[warm_up], normal[warm_up],
+                         texels.face_normal[chosen][warm_up], ids[warm_up], 1,
+                         config.horizon.search, weighting, surface_offset=work.epsilon)
+    ray_sky_visibility(work.ray_scene, work.face_cross, position[warm_up], normal[warm_up],
+                       ids[warm_up], 1, weighting, None, config.rays.seed, work.epsilon)
+    best, reason, measured = choose(measure, config.quality.target_rmse)
+    if best.method == "horizon":
+        resolved = dataclasses.replace(
+            config, shading=ShadingOptions("horizon"),
+            horizon=dataclasses.replace(config.horizon, **best.settings))
+        searched, reasons = work.searched, work.trace_reasons
+    else:
+        resolved = dataclasses.replace(config, shading=ShadingOptions("embree"),
+                                       rays=dataclasses.replace(config.rays, **best.settings))
+        searched = np.zeros(len(texels), bool)
+        reasons = {"method auto chose embree": len(texels)}
+    notes = work.notes if best.estimate.rmse_high <= config.quality.target_rmse else \
+        work.notes + [f"method auto: {reason}"]
+    return {"config": resolved, "searched": searched, "traced": ~searched,
+            "trace_reasons": reasons, "notes": notes,
+            "choice": {"target_rmse": config.quality.target_rmse, "chosen": best.label,
+                       "method": best.method, "settings": dict(best.settings),
+                       "reason": reason, "sample_texels": int(len(chosen)),
+                       "candidates": [c.to_dict() for c in measured]}}
+
+
 def search(work: Work, advance) -> dict:
     """Fills the ``visibility`` channel of the searched texels by the horizon search,
     and counts the covered ones whose point lies inside the buffer's solid (the
@@ -192,6 +262,10 @@ def search(work: Work, advance) -> dict:
     whose band lists ran out are only counted: on delft.glb 32 bands instead of
     8 change no error to 1e-4.)"""
     texels, opt, index = work.texels, work.config.horizon, np.flatnonzero(work.searched)
+    if len(index) == 0:  # method auto chose rays
+        path = dict(work.paths["horizon"], texels=0, queries=0, bands_joined=0,
+                    covered_in_solid=0)
+        return {"paths": {**work.paths, "horizon": path}}
     covered = index[work.covered[index]]
     points = receiver_points(texels.position[covered], texels.normal[covered],
                              work.buffer.cell_size, texels.face_normal[covered])
@@ -239,6 +313,8 @@ def estimate(work: Work, advance) -> dict:
     """Adds ``error``: the bake's error against rays, estimated on a stratified random
     sample of its texels (:mod:`baker.error_estimate`)."""
     opt, texels = work.config.estimate, work.texels
+    if work.config.shading.method == "embree":  # method auto chose rays: nothing to estimate
+        return {}
     mesh = work.face_instance[texels.face]
     chosen = sample_texels(mesh, opt.texels, opt.estimate_seed)
     hybrid = work.config.shading.method == "hybrid"

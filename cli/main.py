@@ -281,6 +281,8 @@ def _bake(args) -> int:
         print(f"baked {report['texels']['baked']} texels on {report['atlas']['pages']} page(s) "
               f"({report['texels']['covered']} covered); visibility mean {vis['mean']:.3f}, "
               f"min {vis['min']:.3f}, max {vis['max']:.3f}")
+        if "auto" in report:
+            print(f"method auto chose {report['auto']['chosen']}: {report['auto']['reason']}")
         error = report["error_estimate"].get("overall")
         if error and error["texels"]:
             print(f"estimated error against rays ({error['texels']} texels, "

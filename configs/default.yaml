@@ -4,8 +4,9 @@ scene:
   up_axis: y            # the file's up axis: y (glTF) or z
   scale: 1.0            # metres per file unit
 shading:
-  method: horizon       # horizon | embree (rays) | hybrid (search, rays for covered texels)
+  method: horizon       # horizon | embree (rays) | hybrid (search, rays for covered texels) | auto
 atlas:
+  unwrap: xatlas        # xatlas | keep (the glTF's own TEXCOORD_1)
   texels_per_unit: 2.0  # lightmap texels per metre
   max_page_size: 2048   # largest atlas page side; bigger scenes get more pages
   padding: 2            # texels between charts (>= 2)
@@ -27,3 +28,11 @@ sky:
   sky_color: [1.0, 1.0, 1.0]  # linear RGB of the uniform sky
 output:
   exr_dtype: half       # half | float
+  stitch_seams: true    # make both sides of smooth chart seams agree in the pages
+  preview: false        # also write <stem>.preview.png and <stem>.atlas.png
+estimate:               # the error estimate of horizon and hybrid bakes, against rays
+  texels: 2000          # texels traced (0: no estimate)
+  estimate_samples: 512 # rays per traced texel, in two independent halves
+  estimate_seed: 0      # seed of the texel sample and its rays
+quality:
+  target_rmse: 0.02     # method auto: the cheapest settings whose estimated RMSE is below this

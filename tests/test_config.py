@@ -58,6 +58,10 @@ def test_shipped_configs_are_valid():
     from conftest import DATA
 
     configs = DATA.parent.parent / "configs"
-    assert config_from_dict(yaml.safe_load((configs / "default.yaml").read_text())) == BakeConfig()
-    for path in configs.glob("*.yaml"):
+    default = yaml.safe_load((configs / "default.yaml").read_text())
+    assert config_from_dict(default) == BakeConfig()
+    # it names every setting, as it says
+    assert {s: set(keys) for s, keys in default.items()} == {
+        s: set(keys) for s, keys in BakeConfig().to_dict().items()}
+    for path in [*configs.glob("*.yaml"), *configs.glob("presets/*.yaml")]:
         config_from_dict(yaml.safe_load(path.read_text()), str(path))
