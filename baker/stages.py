@@ -223,7 +223,7 @@ def choose_method(work: Work, advance) -> dict:
         advance(len(weighed), 0)
 
     # one texel each first: loading the compiled kernels is no candidate's cost
-    _, warm_up = position, slice(0, 1)
+    warm_up = slice(0, 1)
     texel_sky_visibility(work.buffer, position[warm_up], normal[warm_up],
                          texels.face_normal[chosen][warm_up], ids[warm_up], 1,
                          config.horizon.search, weighting, surface_offset=work.epsilon)

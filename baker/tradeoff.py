@@ -19,7 +19,9 @@ list of values, and bakes every combination of them over the base config::
 from __future__ import annotations
 
 import csv
+import ctypes
 import dataclasses
+import gc
 import hashlib
 import io
 import itertools
@@ -49,6 +51,10 @@ SHARED_SECTIONS = ("scene", "atlas", "sky")
 
 #: version of the cached reference's format and meaning
 REFERENCE_CACHE_VERSION = "1"
+
+#: the settings a reference's visibility depends on (not the output's, the estimate's
+#: or the quality target's), which key its cache entry
+REFERENCE_SECTIONS = ("scene", "shading", "atlas", "horizon", "rays", "sky")
 
 #: the error columns of the tables, in :func:`baker.compare.error_stats`'s names
 ERROR_COLUMNS = ("rmse", "mean_abs", "p95_abs", "max_abs", "mean")
@@ -485,9 +491,9 @@ def _cached_reference(scene: Scene, config: BakeConfig, cache_dir, bake_referenc
 
 def _reference_digest(scene: Scene, config: BakeConfig) -> str:
     """Hash of what the reference's visibility depends on: the scene's geometry and
-    placement, and every setting but the output's and the estimate's."""
+    placement, and the settings of :data:`REFERENCE_SECTIONS`."""
     digest = hashlib.sha256(REFERENCE_CACHE_VERSION.encode())
-    settings = {k: v for k, v in config.to_dict().items() if k not in ("output", "estimate")}
+    settings = {k: v for k, v in config.to_dict().items() if k in REFERENCE_SECTIONS}
     digest.update(json.dumps(settings, sort_keys=True).encode())
     for inst in scene.instances:
         digest.update(inst.name.encode() + b"\0")
@@ -507,7 +513,16 @@ def _texel_keys(result) -> np.ndarray:
 
 def _resident_bytes(reset_peak: bool = False) -> int | None:
     """Resident memory of this process now, in bytes, after resetting its peak (Linux
-    ``/proc/self/clear_refs``) when asked; None where the system cannot say."""
+    ``/proc/self/clear_refs``) when asked; None where the system cannot say.
+
+    Freed memory is handed back to the system first (``gc``, glibc's
+    ``malloc_trim``): memory an earlier bake freed but the allocator kept would
+    otherwise be reused unseen, and the next bake's peak would read low."""
+    gc.collect()
+    try:
+        ctypes.CDLL(None).malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc
+        pass
     try:
         if reset_peak:
             with open("/proc/self/clear_refs", "w") as refs:
@@ -534,6 +549,9 @@ def _status_bytes(field: str) -> int | None:
 
 
 def _show(value) -> str:
+    """A setting's value as YAML and ``--set`` write it."""
+    if value is None or isinstance(value, bool):
+        return {None: "null", True: "true", False: "false"}[value]
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
