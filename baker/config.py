@@ -6,7 +6,7 @@ for each job of a batch file::
     scene:   {up_axis: y, scale: 1.0}
     shading: {method: horizon}
     atlas:   {texels_per_unit: 2.0, max_page_size: 2048, padding: 2, max_memory_mb: 8192}
-    horizon: {directions: 16, search: hierarchical, cell_size: null, max_buffer_mb: 512,
+    horizon: {directions: 32, search: hierarchical, cell_size: null, max_buffer_mb: 512,
               max_gaps: 4, min_gap: null, near_field: null}
     rays:    {samples: 256, max_distance: null, seed: 0}
     sky:     {weighting: cosine, sky_color: [1, 1, 1]}
@@ -115,7 +115,7 @@ class AtlasOptions(_Checked):
 class HorizonOptions(_Checked):
     """Height buffer and horizon search."""
 
-    directions: int = field(default=16, metadata=_number(1, 1024, integer=True,
+    directions: int = field(default=32, metadata=_number(1, 1024, integer=True,
                                                          doc="azimuths per texel"))
     search: str = field(default="hierarchical", metadata=_choice(
         "hierarchical", "brute", doc="pyramid traversal, or every cell (identical results)"))

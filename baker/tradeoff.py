@@ -59,6 +59,9 @@ REFERENCE_SECTIONS = ("scene", "shading", "atlas", "horizon", "rays", "sky")
 #: the error columns of the tables, in :func:`baker.compare.error_stats`'s names
 ERROR_COLUMNS = ("rmse", "mean_abs", "p95_abs", "max_abs", "mean")
 
+#: the columns of a bake's own error estimate in the CSV (``estimated_rmse``, ...)
+ESTIMATE_COLUMNS = ("rmse", "rmse_low", "rmse_high")
+
 #: colours of the plot, one per method
 METHOD_COLOURS = {"horizon": "#1f77b4", "hybrid": "#2ca02c", "embree": "#d62728"}
 
@@ -96,7 +99,7 @@ def default_grid(base: BakeConfig) -> list[dict]:
     """
     cell = base.horizon.cell_size or 1.0 / base.atlas.texels_per_unit
     return [
-        {"method": "horizon", "directions": [4, 8, 16, 32, 64, 128]},
+        {"method": "horizon", "directions": [4, 8, 16, 24, 32, 48, 64, 128]},
         {"method": "horizon", "directions": [16, 32], "cell_size": [cell / 2, cell * 2]},
         {"method": "horizon", "directions": [16, 32], "near_field": [0.0, 20 * cell]},
         {"method": "hybrid", "samples": [16, 64, 256]},
@@ -206,8 +209,10 @@ def sweep(scene: Scene, points: Sequence[SweepPoint], reference: BakeConfig,
         ``label``, ``method``, ``settings``, ``seconds`` (total of the
         stages), ``stage_seconds``, ``peak_memory_mb`` (resident memory the
         bake added at its peak; None where the system cannot say),
-        ``errors`` (:func:`baker.compare.error_groups` of bake - reference)
-        and ``pareto`` (on the front of seconds against overall RMSE).
+        ``errors`` (:func:`baker.compare.error_groups` of bake - reference),
+        ``estimated`` (the bake's own error estimate, ``error_estimate.overall``
+        of its report; None for Embree) and ``pareto`` (on the front of
+        seconds against overall RMSE).
     """
     def bake_one(label, config):
         return bake(scene, config, cache_dir=cache_dir, threads=threads, cancel=cancel,
@@ -251,6 +256,8 @@ def sweep(scene: Scene, points: Sequence[SweepPoint], reference: BakeConfig,
             else max(0.0, (peak - before) / 2**20),
             "errors": error_groups(difference, valid, result.covered, result.instance,
                                    [inst.name for inst in scene.instances]),
+            # what the bake's own error estimate said (none for Embree), to hold against it
+            "estimated": result.report["error_estimate"].get("overall"),
         }
         rows.append(row)
         if progress is not None:
@@ -354,7 +361,8 @@ def csv_table(summary: dict) -> str:
     stage_keys = list(dict.fromkeys(k for r in rows for k in r["stage_seconds"]))
     groups = _group_columns(summary)
     header = (["index", "label", "method", *setting_keys, "seconds", "pareto", "peak_memory_mb",
-               *(f"seconds_{s.replace(' ', '_')}" for s in stage_keys)]
+               *(f"seconds_{s.replace(' ', '_')}" for s in stage_keys),
+               *(f"estimated_{c}" for c in ESTIMATE_COLUMNS)]
               + [f"{prefix}_{column}" for prefix, _ in groups
                  for column in ("texels", *ERROR_COLUMNS)])
     out = io.StringIO()
@@ -364,7 +372,8 @@ def csv_table(summary: dict) -> str:
         line = [r["index"], r["label"], r["method"],
                 *(r["settings"].get(k, "") for k in setting_keys), _num(r["seconds"]),
                 int(r["pareto"]), _num(r["peak_memory_mb"]),
-                *(_num(r["stage_seconds"].get(s)) for s in stage_keys)]
+                *(_num(r["stage_seconds"].get(s)) for s in stage_keys),
+                *(_num((r["estimated"] or {}).get(c)) for c in ESTIMATE_COLUMNS)]
         for _, path in groups:
             stats = _group(r["errors"], path)
             line += [stats["texels"], *(_num(stats.get(c)) for c in ERROR_COLUMNS)]

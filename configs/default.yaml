@@ -12,7 +12,7 @@ atlas:
   padding: 2            # texels between charts (>= 2)
   max_memory_mb: 8192   # bake refused up front if its atlas pages would need more
 horizon:
-  directions: 16        # azimuths searched per texel (1..1024)
+  directions: 32        # azimuths searched per texel (1..1024)
   search: hierarchical  # hierarchical | brute (identical results; brute is the reference)
   cell_size: null       # height-buffer cell in metres; null = one lightmap texel
   max_buffer_mb: 512    # memory bound of the height buffer; cells grow to fit it

@@ -11,7 +11,7 @@ from baker.errors import ConfigError
 def test_defaults_are_the_documented_ones():
     cfg = BakeConfig()
     assert cfg.atlas.texels_per_unit == 2.0 and cfg.atlas.max_page_size == 2048
-    assert cfg.atlas.padding == 2 and cfg.horizon.directions == 16
+    assert cfg.atlas.padding == 2 and cfg.horizon.directions == 32
     assert cfg.horizon.search == "hierarchical" and cfg.sky.weighting == "cosine"
     assert cfg.output.exr_dtype == "half" and cfg.scene.up_axis == "y"
     assert config_from_dict(None) == cfg and config_from_dict({}) == cfg

@@ -31,7 +31,7 @@ def test_exr_round_trip(demo_bake):
     t = result.texels
     np.testing.assert_array_equal(pixels[t.y, t.x, 3], 1.0)
     np.testing.assert_allclose(pixels[t.y, t.x, 0], result.visibility, atol=1e-7)
-    assert attributes["directions"] == 16 and attributes["search"] == "hierarchical"
+    assert attributes["directions"] == 32 and attributes["search"] == "hierarchical"
     assert json.loads(attributes["settings"]) == result.config.to_dict()
 
 

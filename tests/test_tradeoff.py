@@ -55,7 +55,7 @@ def test_the_grid_is_every_combination_of_each_series_once():
                   if p.config.shading.method == "horizon"}
     samples = {p.config.rays.samples for p in default if p.config.shading.method == "embree"}
     cells = {p.config.horizon.cell_size for p in default}
-    assert directions == {4, 8, 16, 32, 64, 128} and samples == {4, 16, 64, 256, 1024}
+    assert directions == {4, 8, 16, 24, 32, 48, 64, 128} and samples == {4, 16, 64, 256, 1024}
     assert cells == {None, 0.25, 1.0}
 
 
