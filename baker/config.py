@@ -221,7 +221,7 @@ SECTIONS: dict[str, type] = {
 KEY_SECTION = {f.name: s for s, cls in SECTIONS.items() for f in dataclasses.fields(cls)}
 
 
-def _suggest(word: str, options, shown: Mapping[str, str] | None = None) -> str:
+def did_you_mean(word: str, options, shown: Mapping[str, str] | None = None) -> str:
     """`` (did you mean 'x'?)`` for the closest of the names ``options``, shown as
     ``shown`` maps it (default: as it is)."""
     close = difflib.get_close_matches(word, list(options), n=1)
@@ -302,44 +302,81 @@ def _short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def config_from_dict(data: Mapping[str, Any] | None, source: str = "config") -> BakeConfig:
-    """Validate a nested mapping (as read from YAML) into a :class:`BakeConfig`.
-
-    Raises :class:`ConfigError` naming ``source``, the key and what it accepts.
-    """
+def settings_problems(data: Any) -> list[tuple[tuple, str, str]]:
+    """Every problem of a nested mapping of sections (as read from YAML), not only the
+    first: ``(path, message, at)`` with ``path`` the keys leading to it (``()``,
+    ``(section,)`` or ``(section, key)``) and ``at`` 'key' or 'value', which part of
+    the YAML is wrong (a batch file points at its line)."""
     if data is None:
-        return BakeConfig()
+        return []
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{source}: the top level must be a mapping of sections "
-                          f"({', '.join(SECTIONS)})")
-    sections = {}
+        return [((), "the top level must be a mapping of sections "
+                     f"({', '.join(SECTIONS)})", "value")]
+    problems = []
     for name, body in data.items():
         if name not in SECTIONS:
             # a misspelt key at the top level is suggested with its section
             dotted = {k: f"{section}.{k}" for k, section in KEY_SECTION.items()}
             hint = (f" ('{name}' belongs in section '{KEY_SECTION[name]}')"
                     if name in KEY_SECTION else
-                    _suggest(str(name), [*dotted, *SECTIONS], dotted))
-            raise ConfigError(f"{source}: unknown section '{name}'{hint}; "
-                              f"sections are {', '.join(SECTIONS)}")
-        cls = SECTIONS[name]
+                    did_you_mean(str(name), [*dotted, *SECTIONS], dotted))
+            problems.append(((name,), f"unknown section '{name}'{hint}; "
+                                      f"sections are {', '.join(SECTIONS)}", "key"))
+            continue
         if body is None:
-            body = {}
+            continue
         if not isinstance(body, Mapping):
-            raise ConfigError(f"{source}: section '{name}' must be a mapping of keys")
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        values = {}
+            problems.append(((name,), f"section '{name}' must be a mapping of keys", "value"))
+            continue
+        fields = {f.name: f for f in dataclasses.fields(SECTIONS[name])}
         for key, value in body.items():
             if key not in fields:
-                raise ConfigError(f"{source}: unknown key '{name}.{key}'{_suggest(str(key), fields)};"
-                                  f" keys of '{name}' are {', '.join(fields)}")
-            meta = fields[key].metadata
-            checked = _validate_value(meta, value)
-            if checked is None:
-                raise ConfigError(f"{source}: {name}.{key} = {_short(value)} is invalid; "
-                                  f"expected {_describe(meta)}")
+                problems.append(((name, key), f"unknown key '{name}.{key}'"
+                                 f"{did_you_mean(str(key), fields)}; keys of '{name}' are "
+                                 f"{', '.join(fields)}", "key"))
+            elif _validate_value(fields[key].metadata, value) is None:
+                problems.append(((name, key), f"{name}.{key} = {_short(value)} is invalid; "
+                                 f"expected {_describe(fields[key].metadata)}", "value"))
+    return problems
+
+
+def override_problems(overrides: Any) -> list[tuple[tuple, str, str]]:
+    """Every problem of ``{'key' or 'section.key': value}`` overrides, as
+    :func:`settings_problems` gives them (``path`` is ``(key,)``)."""
+    if not isinstance(overrides, Mapping):
+        return [((), "expected a mapping of settings to values, e.g. {directions: 64}",
+                 "value")]
+    problems = []
+    for dotted, value in overrides.items():
+        section, _, key = str(dotted).rpartition(".")
+        if not section:
+            if key not in KEY_SECTION:
+                problems.append(((dotted,), f"unknown key '{key}'{did_you_mean(key, KEY_SECTION)}",
+                                 "key"))
+                continue
+            section = KEY_SECTION[key]
+        for path, message, at in settings_problems({section: {key: value}}):
+            problems.append(((dotted,), message, at))
+    return problems
+
+
+def config_from_dict(data: Mapping[str, Any] | None, source: str = "config") -> BakeConfig:
+    """Validate a nested mapping (as read from YAML) into a :class:`BakeConfig`.
+
+    Raises :class:`ConfigError` naming ``source``, the key and what it accepts
+    (the first of :func:`settings_problems`).
+    """
+    problems = settings_problems(data)
+    if problems:
+        raise ConfigError(f"{source}: {problems[0][1]}")
+    sections = {}
+    for name, body in (data or {}).items():
+        fields = {f.name: f for f in dataclasses.fields(SECTIONS[name])}
+        values = {}
+        for key, value in (body or {}).items():
+            checked = _validate_value(fields[key].metadata, value)
             values[key] = None if checked is _NULL else checked
-        sections[name] = cls(**values)
+        sections[name] = SECTIONS[name](**values)
     return BakeConfig(**sections)
 
 
@@ -351,7 +388,7 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any],
         section, _, key = dotted.rpartition(".")
         if not section:
             if key not in KEY_SECTION:
-                raise ConfigError(f"{source}: unknown key '{key}'{_suggest(key, KEY_SECTION)}")
+                raise ConfigError(f"{source}: unknown key '{key}'{did_you_mean(key, KEY_SECTION)}")
             section = KEY_SECTION[key]
         merged.setdefault(section, {})[key] = value
     return merged

@@ -202,6 +202,9 @@ def bake(scene: Scene, config: BakeConfig | None = None, out_dir: str | Path | N
         Threads for the numba kernels and Embree; None uses every core.
     """
     config = _as_config(config)
+    if config.shading.method == "auto" and config.rays.max_distance is not None:
+        raise BakerError("method auto weighs the horizon search, which bakes sky visibility; "
+                         "rays.max_distance (ambient occlusion) needs method embree")
     read_with = scene.read_with or SceneOptions()
     if read_with != config.scene:
         raise BakerError(f"{scene.name}: the scene was read with {read_with}, but the "

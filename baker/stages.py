@@ -201,9 +201,10 @@ def choose_method(work: Work, advance) -> dict:
         work.ray_scene, work.face_cross, position, normal, ids,
         config.estimate.estimate_samples, weighting, None, config.rays.seed + 1, work.epsilon)
     scale = len(texels) / max(1, len(chosen))
-    weighed = []
+    weighed = 0
 
     def measure(candidate):
+        nonlocal weighed
         start = time.perf_counter()
         if candidate.method == "horizon":
             visibility, _ = texel_sky_visibility(
@@ -219,8 +220,8 @@ def choose_method(work: Work, advance) -> dict:
         candidate.predicted_seconds = (time.perf_counter() - start) * scale
         candidate.estimate = estimate_error(visibility[keep], first[keep], second[keep],
                                             config.estimate.estimate_seed)
-        weighed.append(candidate)
-        advance(len(weighed), 0)
+        weighed += 1
+        advance(weighed, 0)
 
     # one texel each first: loading the compiled kernels is no candidate's cost
     warm_up = slice(0, 1)

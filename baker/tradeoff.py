@@ -19,9 +19,7 @@ list of values, and bakes every combination of them over the base config::
 from __future__ import annotations
 
 import csv
-import ctypes
 import dataclasses
-import gc
 import hashlib
 import io
 import itertools
@@ -35,6 +33,7 @@ import numpy as np
 from .compare import error_groups
 from .config import BakeConfig, SceneOptions, apply_overrides, config_from_dict
 from .errors import BakerError, ConfigError
+from .memory import added_peak_mb, reset_peak
 from .pipeline import bake, check_output_folder, read_scene
 from .publish import Publication, refuse_foreign_outputs
 from .scene import Scene
@@ -52,9 +51,10 @@ SHARED_SECTIONS = ("scene", "atlas", "sky")
 #: version of the cached reference's format and meaning
 REFERENCE_CACHE_VERSION = "1"
 
-#: the settings a reference's visibility depends on (not the output's, the estimate's
-#: or the quality target's), which key its cache entry
-REFERENCE_SECTIONS = ("scene", "shading", "atlas", "horizon", "rays", "sky")
+#: the settings a reference's visibility depends on, by its method (not the output's,
+#: the estimate's or the quality target's), which key its cache entry
+REFERENCE_SECTIONS = {"embree": ("scene", "shading", "atlas", "rays", "sky"),
+                      "horizon": ("scene", "shading", "atlas", "horizon", "sky")}
 
 #: the error columns of the tables, in :func:`baker.compare.error_stats`'s names
 ERROR_COLUMNS = ("rmse", "mean_abs", "p95_abs", "max_abs", "mean")
@@ -227,9 +227,9 @@ def sweep(scene: Scene, points: Sequence[SweepPoint], reference: BakeConfig,
     _warm_up(points, cancel, threads)
     rows = []
     for number, point in enumerate(points, 1):
-        before = _resident_bytes(reset_peak=True)
+        before = reset_peak()
         result = bake_one(point.label, point.config)
-        peak = _peak_resident_bytes()
+        peak_mb = added_peak_mb(before)
         for _ in range(repeat - 1):
             again = bake_one(point.label, point.config)
             if sum(again.report["seconds"].values()) < sum(result.report["seconds"].values()):
@@ -252,8 +252,7 @@ def sweep(scene: Scene, points: Sequence[SweepPoint], reference: BakeConfig,
             "settings": dict(point.settings),
             "seconds": float(sum(stage_seconds.values())),
             "stage_seconds": stage_seconds,
-            "peak_memory_mb": None if before is None or peak is None
-            else max(0.0, (peak - before) / 2**20),
+            "peak_memory_mb": peak_mb,
             "errors": error_groups(difference, valid, result.covered, result.instance,
                                    [inst.name for inst in scene.instances]),
             # what the bake's own error estimate said (none for Embree), to hold against it
@@ -500,9 +499,12 @@ def _cached_reference(scene: Scene, config: BakeConfig, cache_dir, bake_referenc
 
 def _reference_digest(scene: Scene, config: BakeConfig) -> str:
     """Hash of what the reference's visibility depends on: the scene's geometry and
-    placement, and the settings of :data:`REFERENCE_SECTIONS`."""
+    placement, and the settings of :data:`REFERENCE_SECTIONS` (every section that
+    shapes the visibility, for the hybrid and auto)."""
     digest = hashlib.sha256(REFERENCE_CACHE_VERSION.encode())
-    settings = {k: v for k, v in config.to_dict().items() if k in REFERENCE_SECTIONS}
+    sections = REFERENCE_SECTIONS.get(config.shading.method,
+                                      ("scene", "shading", "atlas", "horizon", "rays", "sky"))
+    settings = {k: v for k, v in config.to_dict().items() if k in sections}
     digest.update(json.dumps(settings, sort_keys=True).encode())
     for inst in scene.instances:
         digest.update(inst.name.encode() + b"\0")
@@ -518,43 +520,6 @@ def _texel_keys(result) -> np.ndarray:
     """(N, 3) int32 page, column and row of every texel: what identifies a bake's texels."""
     t = result.texels
     return np.column_stack([t.page, t.x, t.y]).astype(np.int32)
-
-
-def _resident_bytes(reset_peak: bool = False) -> int | None:
-    """Resident memory of this process now, in bytes, after resetting its peak (Linux
-    ``/proc/self/clear_refs``) when asked; None where the system cannot say.
-
-    Freed memory is handed back to the system first (``gc``, glibc's
-    ``malloc_trim``): memory an earlier bake freed but the allocator kept would
-    otherwise be reused unseen, and the next bake's peak would read low."""
-    gc.collect()
-    try:
-        ctypes.CDLL(None).malloc_trim(0)
-    except (OSError, AttributeError):  # not glibc
-        pass
-    try:
-        if reset_peak:
-            with open("/proc/self/clear_refs", "w") as refs:
-                refs.write("5")
-        return _status_bytes("VmRSS")
-    except OSError:
-        return None
-
-
-def _peak_resident_bytes() -> int | None:
-    """Peak resident memory since the last reset, in bytes (Linux); None elsewhere."""
-    try:
-        return _status_bytes("VmHWM")
-    except OSError:
-        return None
-
-
-def _status_bytes(field: str) -> int | None:
-    with open("/proc/self/status") as status:
-        for line in status:
-            if line.startswith(field + ":"):
-                return int(line.split()[1]) * 1024
-    return None
 
 
 def _show(value) -> str:

@@ -26,8 +26,8 @@ import yaml
 from scenes import SCENES
 
 from baker.config import apply_overrides, config_from_dict, config_from_overrides
-from baker.tradeoff import (SweepPoint, default_grid, grid_points, reference_config, sweep,
-                            write_tradeoff)
+from baker.tradeoff import (SweepPoint, default_grid, grid_points, pareto_front,
+                            reference_config, sweep, write_tradeoff)
 
 ROOT = Path(__file__).resolve().parents[1]
 PRESETS = ROOT / "configs" / "presets"
@@ -73,14 +73,19 @@ def main() -> None:
     for preset, budget in BUDGETS.items():
         cells = []
         for rows in found.values():
-            within = [r for r in rows if r["pareto"] and "preset" not in r["settings"]
-                      and r["errors"]["overall"]["rmse"] <= budget]
+            # the front of the grid alone: a preset repeats a grid point, and its twin
+            # (a little faster or slower) would push that point off the front
+            grid = [r for r in rows if "preset" not in r["settings"]]
+            front = pareto_front([r["seconds"] for r in grid],
+                                 [r["errors"]["overall"]["rmse"] for r in grid])
+            within = [r for r, on in zip(grid, front)
+                      if on and r["errors"]["overall"]["rmse"] <= budget]
             best = min(within, key=lambda r: r["seconds"], default=None)
             own = next(r for r in rows if r["settings"].get("preset") == preset)
-            front = (f"{best['label'].replace('method=', '')} "
+            shown = (f"{best['label'].replace('method=', '')} "
                      f"{best['errors']['overall']['rmse']:.4f}/{best['seconds']:.1f}s"
                      if best else "none on the front")
-            cells.append(f"{front}; preset {own['errors']['overall']['rmse']:.4f}/"
+            cells.append(f"{shown}; preset {own['errors']['overall']['rmse']:.4f}/"
                          f"{own['seconds']:.1f}s")
         print(f"{preset:<11} {budget:>6}  " + "  ".join(f"{c:<44}" for c in cells))
 

@@ -7,9 +7,12 @@
                   [--azimuth DEG] [--elevation DEG] [--config FILE] [--set ...]
     baker tradeoff [SCENE] -o OUT [--config FILE] [--set ...] [--grid GRID.yaml]
                    [--reference-config FILE] [--reference-set KEY=VALUE ...]
+    baker batch BATCH.yaml [--jobs N] [--force] [--dry-run] [--executor dask://HOST:PORT]
+    baker validate BATCH.yaml
 
-User mistakes print one line, ``baker: error: ...``, and exit 2; Ctrl-C
-exits 130.  Everything the core needs is validated here, at the edge.
+User mistakes print one line, ``baker: error: ...`` (a batch file one per
+mistake, each with its line), and exit 2; a batch in which a job failed exits
+3; Ctrl-C exits 130.  Everything the core needs is validated here, at the edge.
 """
 
 from __future__ import annotations
@@ -22,14 +25,17 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from baker.config import BakeConfig, apply_overrides, config_from_dict
 from baker.errors import BakerError, ConfigError
 
+from .yaml_input import parse_yaml, read_yaml_file
+
 EXIT_USAGE = 2
 EXIT_IO = 1
 EXIT_INTERRUPTED = 130
+#: a batch that ran, in which a job failed (the summary and the manifest say which)
+EXIT_FAILED_JOBS = 3
 EXIT_TERMINATED = 143
 
 
@@ -105,72 +111,23 @@ def _parser() -> argparse.ArgumentParser:
     tradeoff.add_argument("--no-cache", action="store_true",
                           help="do not reuse cached unwraps or the cached reference")
     tradeoff.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    batch = sub.add_parser("batch", help="bake the jobs of a batch file: incremental, "
+                                         "parallel, fail-soft")
+    validate = sub.add_parser("validate", help="check a batch file and print its plan "
+                                               "without baking")
+    for command in (batch, validate):
+        command.add_argument("batch_file", metavar="BATCH.yaml", help="the batch file")
+    batch.add_argument("--jobs", type=int, help="bakes at once (default: what the cores "
+                                                "and the memory bounds allow)")
+    batch.add_argument("--force", action="store_true", help="bake every job, changed or not")
+    batch.add_argument("--dry-run", action="store_true",
+                       help="print which jobs would bake and why, and bake nothing")
+    batch.add_argument("--executor", default="local",
+                       help="local (worker processes here) or dask://HOST:PORT")
+    batch.add_argument("--no-cache", action="store_true", help="do not reuse cached unwraps")
+    batch.add_argument("-q", "--quiet", action="store_true", help="print only errors and the "
+                                                                "summary")
     return parser
-
-
-#: a config file larger than this is refused (a real one is a few hundred bytes)
-MAX_CONFIG_BYTES = 1 << 20
-
-
-class _ConfigLoader(yaml.SafeLoader):
-    """YAML as a config needs it: numbers in exponent form (``1e-3``) are numbers,
-    and duplicate keys and aliases (``*name``, the way to a billion-laughs bomb)
-    are errors."""
-
-    def compose_node(self, parent, index):
-        if self.check_event(yaml.events.AliasEvent):
-            raise yaml.composer.ComposerError(
-                None, None, "aliases (*name) are not supported in a config",
-                self.peek_event().start_mark)
-        return super().compose_node(parent, index)
-
-    def construct_mapping(self, node, deep=False):
-        keys = []
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            if key in keys:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key '{key}'", key_node.start_mark)
-            keys.append(key)
-        return super().construct_mapping(node, deep)
-
-
-_ConfigLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)[eE][-+]?[0-9]+$"),
-    list("-+0123456789."))
-
-
-def _parse_yaml(text: str, where: str):
-    """One YAML document, or a one-line ConfigError naming ``where``."""
-    try:
-        return yaml.load(text, Loader=_ConfigLoader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "invalid YAML"
-        raise ConfigError(f"{where}: YAML syntax error{at}: {problem}") from None
-    except RecursionError:
-        raise ConfigError(f"{where}: nested too deeply to be a config") from None
-    except ValueError:  # Python refuses to read integers of over 4300 digits
-        raise ConfigError(f"{where}: a number of thousands of digits; no setting takes "
-                          "one") from None
-
-
-def _read_yaml_file(path: str, what: str = "config"):
-    """The YAML document in ``path`` (a config or a grid), or a one-line ConfigError."""
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read {what} ({exc.strerror})") from None
-    if len(raw) > MAX_CONFIG_BYTES:
-        raise ConfigError(f"{path}: {len(raw):,} bytes is too large for a {what} "
-                          f"(at most {MAX_CONFIG_BYTES:,})")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}); save the {what} "
-                          "as UTF-8") from None
-    return _parse_yaml(text, path)
 
 
 def _parsed_overrides(overrides: list[str], flag: str) -> dict:
@@ -183,14 +140,14 @@ def _parsed_overrides(overrides: list[str], flag: str) -> dict:
         if not value.strip():
             raise ConfigError(f"{flag} {item}: no value; give one ({flag} {key.strip()}=null "
                               "for the default)")
-        parsed[key.strip()] = _parse_yaml(value, f"{flag} {key.strip()}")
+        parsed[key.strip()] = parse_yaml(value, f"{flag} {key.strip()}")
     return parsed
 
 
 def load_config(path: str | None, overrides: list[str], flag: str = "--set") -> BakeConfig:
     """Read the YAML file and the overrides into one validated config; errors name the
     overrides by ``flag`` (the option they came from)."""
-    data = {} if path is None else _read_yaml_file(path)
+    data = {} if path is None else read_yaml_file(path)
     parsed = _parsed_overrides(overrides, flag)
     source = path or "config"
     if parsed:
@@ -334,7 +291,7 @@ def _tradeoff(args) -> int:
     if not 1 <= args.repeat <= 100:
         raise ConfigError(f"--repeat {args.repeat}: expected 1 to 100 bakes per point")
     config = load_config(args.config, args.overrides)
-    grid = _read_yaml_file(args.grid, "grid") if args.grid else None
+    grid = read_yaml_file(args.grid, "grid") if args.grid else None
     if args.reference_config:
         reference = load_config(args.reference_config,
                                 args.overrides + args.reference_overrides, "--reference-set")
@@ -373,6 +330,62 @@ def _tradeoff(args) -> int:
         for name in summary["files"].values():
             print(f"wrote {out / name}")
     return 0
+
+
+def _validate(args) -> int:
+    from baker.batch import plan, read_manifest
+
+    from .batch_config import read_batch
+
+    batch = read_batch(args.batch_file)
+    planned = plan(batch.jobs, read_manifest(batch.manifest))
+    print(f"{args.batch_file}: valid, {len(batch.jobs)} job(s); manifest {batch.manifest}")
+    _print_plan(planned)
+    return 0
+
+
+def _print_plan(planned) -> None:
+    width = max(len(p.job.name) for p in planned)
+    for entry in planned:
+        print(f"  {entry.action:<4} {entry.job.name:<{width}}  {entry.job.input} -> "
+              f"{entry.job.output}  ({entry.reason})")
+
+
+def _batch(args) -> int:
+    from baker.batch import plan, read_manifest, run_batch
+
+    from .batch_config import read_batch
+
+    if args.jobs is not None and not 1 <= args.jobs <= 1024:
+        raise ConfigError(f"--jobs {args.jobs}: expected 1 to 1024 bakes at once")
+    batch = read_batch(args.batch_file)
+    if args.dry_run:
+        _print_plan(plan(batch.jobs, read_manifest(batch.manifest), args.force))
+        return 0
+
+    def progress(event):
+        if args.quiet or event.kind == "started":
+            return
+        counts = (f"[{event.done + event.failed + event.skipped}/{event.total}: "
+                  f"{event.done} done, {event.skipped} skipped, {event.failed} failed, "
+                  f"{event.running} running]")
+        what = {"skipped": f"skipped ({event.record.get('reason', '')})",
+                "done": f"baked in {event.record.get('seconds', 0):.1f} s",
+                "failed": f"failed: {event.record.get('error', '')}"}[event.kind]
+        print(f"{counts} {event.name}: {what}", file=sys.stderr, flush=True)
+
+    summary = run_batch(batch.jobs, batch.manifest, workers=args.jobs, force=args.force,
+                        executor=args.executor, cache_dir=_cache_dir(args), progress=progress)
+    counts = summary["counts"]
+    print(f"batch: {counts['done']} baked, {counts['skipped']} skipped, {counts['failed']} "
+          f"failed in {summary['seconds']:.1f} s ({summary['workers']} at once); manifest "
+          f"{batch.manifest}")
+    for name, entry in summary["jobs"].items():
+        status = {"skip": "skipped"}.get(entry["action"], entry["status"])
+        detail = entry.get("error") or (f"{entry['seconds']:.1f} s" if entry["action"] == "bake"
+                                        else entry["reason"])
+        print(f"  {status:<8} {name}: {detail}")
+    return 0 if summary["ok"] else EXIT_FAILED_JOBS
 
 
 def _preview(args) -> int:
@@ -463,8 +476,13 @@ def main(argv: list[str] | None = None) -> int:
             return _preview(args)
         if args.command == "tradeoff":
             return _tradeoff(args)
+        if args.command == "batch":
+            return _batch(args)
+        if args.command == "validate":
+            return _validate(args)
     except BakerError as exc:
-        print(f"baker: error: {exc}", file=sys.stderr)
+        for line in getattr(exc, "problems", None) or [str(exc)]:
+            print(f"baker: error: {line}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:  # the disk or the system failed us mid-bake (full, gone, ...)
         where = f"{exc.filename}: " if exc.filename else ""
@@ -472,6 +490,10 @@ def main(argv: list[str] | None = None) -> int:
               "untouched", file=sys.stderr)
         return EXIT_IO
     except KeyboardInterrupt:
+        if args.command == "batch":
+            print("baker: interrupted; the jobs that finished are baked and in the "
+                  "manifest, the others are marked 'interrupted' there", file=sys.stderr)
+            return EXIT_INTERRUPTED
         print(f"baker: interrupted; {_WHOLE}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except _Terminated:

@@ -101,3 +101,11 @@ def test_baker_bake_says_what_auto_chose(tmp_path):
     report = json.loads((tmp_path / "out" / "demo.bake.json").read_text())
     assert f"method auto chose {report['auto']['chosen']}: the cheapest" in proc.stdout
     assert report["method"] in ("horizon", "embree")
+
+
+def test_auto_refuses_ambient_occlusion_before_any_work():
+    from baker.errors import BakerError
+
+    with pytest.raises(BakerError, match="rays.max_distance .ambient occlusion. needs method"):
+        bake(shapes.demo_scene(), config_from_overrides({"method": "auto",
+                                                          "max_distance": 5.0}))

@@ -63,5 +63,6 @@ def test_shipped_configs_are_valid():
     # it names every setting, as it says
     assert {s: set(keys) for s, keys in default.items()} == {
         s: set(keys) for s, keys in BakeConfig().to_dict().items()}
-    for path in [*configs.glob("*.yaml"), *configs.glob("presets/*.yaml")]:
+    bake_configs = [p for p in configs.glob("*.yaml") if not p.name.startswith("batch")]
+    for path in [*bake_configs, *configs.glob("presets/*.yaml")]:
         config_from_dict(yaml.safe_load(path.read_text()), str(path))

@@ -6,4 +6,4 @@
 shading:
   method: horizon
 horizon:
-  directions: 64
+  directions: 48

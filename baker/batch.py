@@ -1,0 +1,400 @@
+"""Many bakes from one plan: incremental, parallel and fail-soft (``baker batch``).
+
+A batch is a list of :class:`BatchJob` (a scene file, an output folder and a
+validated :class:`~baker.config.BakeConfig`).  :func:`plan` decides which jobs
+must bake: a job whose input files (their contents, a ``.gltf``'s buffers and
+images included) and settings are what the manifest recorded at its last
+successful bake, and whose outputs are still there, is skipped.
+:func:`run_batch` bakes the others on a pool of worker processes, or on a
+Dask cluster, each job with its share of the cores, and records every job
+in the manifest (``manifest.json``, replaced atomically after each job) as
+it ends.  A failing job is recorded with its message and does not stop the
+others.
+
+Every job runs :func:`run_job`, which calls :func:`baker.pipeline.bake_file`,
+the library entry the command line uses for one scene: a batch bakes
+exactly what ``baker bake`` bakes.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import hashlib
+import json
+import multiprocessing
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+from . import __version__
+from .atomic import write_bytes_atomic
+from .config import BakeConfig
+from .errors import BakerError
+from .memory import added_peak_mb, reset_peak
+
+#: what a manifest says it is; a file at the manifest's path without it is not replaced
+MANIFEST_FORMAT = "baker batch manifest 1"
+
+
+@dataclass(frozen=True)
+class BatchJob:
+    """One bake of a batch.
+
+    Attributes
+    ----------
+    name : str
+        Unique within the batch; the manifest's key.
+    input : Path
+        The scene file.
+    output : Path
+        Its output folder.
+    config : BakeConfig
+    """
+
+    name: str
+    input: Path
+    output: Path
+    config: BakeConfig
+
+
+@dataclass
+class PlannedJob:
+    """A job and what the plan does with it: ``action`` 'bake' or 'skip', and why."""
+
+    job: BatchJob
+    action: str
+    reason: str
+    inputs: dict = field(default_factory=dict)
+    settings: str = ""
+
+
+@dataclass
+class BatchEvent:
+    """Progress of a batch: ``kind`` 'skipped', 'started', 'done' or 'failed' for job
+    ``name``, with ``record`` (its manifest entry) once it ended, and the counts so far."""
+
+    kind: str
+    name: str
+    record: dict
+    done: int
+    failed: int
+    skipped: int
+    running: int
+    total: int
+
+
+def input_files(path: str | Path) -> list[Path]:
+    """The files a scene reads: the file itself and, for a ``.gltf``, the buffers and
+    images it names by relative URI (``data:`` URIs are inside it)."""
+    path = Path(path)
+    files = [path]
+    if path.suffix.lower() == ".gltf":
+        from urllib.parse import unquote
+
+        try:
+            document = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return files  # the bake says what is wrong with it
+        for kind in ("buffers", "images"):
+            for item in document.get(kind, []) if isinstance(document, dict) else []:
+                uri = item.get("uri") if isinstance(item, dict) else None
+                if isinstance(uri, str) and not uri.startswith("data:") and "://" not in uri:
+                    files.append(path.parent / unquote(uri))
+    return files
+
+
+def input_digests(path: str | Path) -> dict[str, str]:
+    """``{file: sha256 of its contents}`` of :func:`input_files` ('missing' for a file
+    that is not there)."""
+    digests = {}
+    for file in input_files(path):
+        try:
+            digests[str(file)] = _sha256(file)
+        except OSError:
+            digests[str(file)] = "missing"
+    return digests
+
+
+def settings_digest(config: BakeConfig) -> str:
+    """Hash of a job's effective settings and of the baker version that bakes them."""
+    text = json.dumps({"baker": __version__, "settings": config.to_dict()}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def read_manifest(path: str | Path) -> dict:
+    """The manifest at ``path`` (an empty one when there is none).
+
+    Raises :class:`BakerError` when the file there is not a manifest baker wrote.
+    """
+    path = Path(path)
+    if not path.exists():
+        return {"format": MANIFEST_FORMAT, "jobs": {}}
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise BakerError(f"{path}: cannot read it as a batch manifest ({exc}); move it away "
+                         "or name another manifest") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
+        raise BakerError(f"{path}: exists and is not a manifest baker wrote; move it away or "
+                         "name another manifest")
+    manifest.setdefault("jobs", {})
+    return manifest
+
+
+def write_manifest(path: str | Path, manifest: dict) -> None:
+    """Replace the manifest at ``path`` atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_bytes_atomic(path, (json.dumps(manifest, indent=2) + "\n").encode())
+
+
+def plan(jobs: Sequence[BatchJob], manifest: dict, force: bool = False) -> list[PlannedJob]:
+    """What to do with each job: bake it, or skip it because its inputs, settings and
+    outputs are as its last successful bake left them (``force`` bakes every job)."""
+    planned = []
+    for job in jobs:
+        inputs, settings = input_digests(job.input), settings_digest(job.config)
+        before = manifest["jobs"].get(job.name)
+        if force:
+            action, reason = "bake", "--force"
+        elif before is None:
+            action, reason = "bake", "not baked before"
+        elif before.get("status") != "done":
+            action, reason = "bake", f"last run {before.get('status', 'unknown')}"
+        elif before.get("inputs") != inputs:
+            changed = sorted(set(inputs) ^ set(before.get("inputs", {})) | {
+                f for f in inputs if before.get("inputs", {}).get(f) != inputs[f]})
+            action, reason = "bake", f"input changed: {', '.join(Path(f).name for f in changed)}"
+        elif before.get("settings") != settings:
+            action, reason = "bake", "settings changed"
+        elif not all((job.output / name).is_file() for name in before.get("outputs", [])):
+            action, reason = "bake", "outputs missing"
+        else:
+            action, reason = "skip", f"unchanged since {before.get('finished', 'its last bake')}"
+        planned.append(PlannedJob(job, action, reason, inputs, settings))
+    return planned
+
+
+def check_distinct(jobs: Sequence[BatchJob]) -> list[str]:
+    """Problems of a batch that no job alone has: two jobs of one name, or two writing
+    the same result (one scene stem into one output folder)."""
+    problems, names, results = [], {}, {}
+    for job in jobs:
+        if job.name in names:
+            problems.append(f"jobs '{names[job.name]}' and '{job.name}': the same name twice")
+        names.setdefault(job.name, job.name)
+        key = (str(Path(os.path.abspath(job.output))), job.input.stem)
+        if key in results:
+            problems.append(f"jobs '{results[key]}' and '{job.name}' both write "
+                            f"{job.input.stem}.* into {job.output}; give them different "
+                            "output folders")
+        results.setdefault(key, job.name)
+    return problems
+
+
+def default_workers(jobs: Sequence[BatchJob]) -> int:
+    """Jobs to run at once: one per core, no more than the memory bounds of the bakes
+    (``atlas.max_memory_mb + horizon.max_buffer_mb`` each) let fit in the memory
+    available, and at least one."""
+    cores = os.cpu_count() or 1
+    if not jobs:
+        return 1
+    need = max(j.config.atlas.max_memory_mb + j.config.horizon.max_buffer_mb for j in jobs)
+    available = _available_memory_mb()
+    fit = cores if available is None else int(available // need)
+    return max(1, min(cores, fit, len(jobs)))
+
+
+def run_job(job: BatchJob, threads: int | None = None, cache_dir: str | Path | None = None
+            ) -> dict:
+    """Bake one job (:func:`baker.pipeline.bake_file`) and return its manifest entry:
+    ``status`` ('done' or 'failed'), ``seconds``, ``peak_memory_mb`` (what the bake
+    added at its peak, :mod:`baker.memory`), ``outputs`` (the file names written) or ``error``.
+
+    What the user can fix (a bad file, a full disk) is recorded as the message
+    ``baker bake`` prints; anything else as its type and message.  Nothing is
+    raised, so one job's failure never stops a batch.
+    """
+    from .pipeline import bake_file
+
+    start, before = time.perf_counter(), reset_peak()
+    record = {"input": str(job.input), "output": str(job.output)}
+    try:
+        result = bake_file(job.input, job.config, out_dir=job.output, cache_dir=cache_dir,
+                           threads=threads)
+        files = result.report["files"]
+        record.update(status="done", outputs=[*files["exr"], files["glb"], files["report"],
+                                              *files.get("preview", [])])
+    except BakerError as exc:
+        record.update(status="failed", error=str(exc))
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        record.update(status="failed", error=f"{where}{exc.strerror or exc}")
+    except Exception as exc:  # noqa: BLE001 - a batch records every failure and goes on
+        record.update(status="failed", error=f"internal error: {type(exc).__name__}: {exc}")
+    record["seconds"] = time.perf_counter() - start
+    record["peak_memory_mb"] = added_peak_mb(before)
+    return record
+
+
+def run_batch(jobs: Sequence[BatchJob], manifest_path: str | Path, workers: int | None = None,
+              force: bool = False, executor: str | None = None,
+              cache_dir: str | Path | None = None,
+              progress: Callable[[BatchEvent], None] | None = None) -> dict:
+    """Bake every job :func:`plan` does not skip, and record them all in the manifest.
+
+    Parameters
+    ----------
+    jobs : sequence of BatchJob
+    manifest_path : path-like
+        ``manifest.json``: read for the plan, replaced after every job.
+    workers : int, optional
+        Jobs at once; default :func:`default_workers`.  The cores are shared
+        between them (numba and Embree threads per job).
+    force : bool
+        Bake every job.
+    executor : str, optional
+        None (or 'local') for a pool of worker processes on this machine, or
+        ``dask://HOST:PORT`` (or ``tcp://``) for the Dask scheduler there; its
+        workers must see the inputs and outputs at the same paths.
+    cache_dir : path-like, optional
+        The unwrap cache every job shares.
+    progress : callable(BatchEvent), optional
+
+    Returns
+    -------
+    dict: ``jobs`` (name -> manifest entry, with ``action`` and ``reason``),
+    ``counts`` (done, failed, skipped), ``seconds``, ``ok`` (no job failed).
+    Ctrl-C stops the batch: jobs not yet ended are recorded 'interrupted' and
+    the KeyboardInterrupt goes on up.
+    """
+    problems = check_distinct(jobs)
+    if problems:
+        raise BakerError("; ".join(problems))
+    start = time.perf_counter()
+    manifest = read_manifest(manifest_path)
+    planned = plan(jobs, manifest, force)
+    workers = workers or default_workers([p.job for p in planned if p.action == "bake"])
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    counts = {"done": 0, "failed": 0, "skipped": 0}
+    results = {}
+    total = len(planned)
+
+    def emit(kind, name, record, running):
+        if progress is not None:
+            progress(BatchEvent(kind, name, record, counts["done"], counts["failed"],
+                                counts["skipped"], running, total))
+
+    def record(entry: PlannedJob, outcome: dict):
+        outcome = dict(outcome, inputs=entry.inputs, settings=entry.settings,
+                       finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        manifest["jobs"][entry.job.name] = outcome
+        write_manifest(manifest_path, manifest)
+        results[entry.job.name] = dict(outcome, action=entry.action, reason=entry.reason)
+
+    for entry in planned:
+        if entry.action == "skip":
+            counts["skipped"] += 1
+            results[entry.job.name] = dict(manifest["jobs"][entry.job.name], action="skip",
+                                           reason=entry.reason)
+            emit("skipped", entry.job.name, results[entry.job.name], 0)
+    to_bake = [p for p in planned if p.action == "bake"]
+    pool = _executor(executor, workers) if to_bake else None
+    pending = {}
+    try:
+        for entry in to_bake:
+            pending[pool.submit(run_job, entry.job, threads, cache_dir)] = entry
+            emit("started", entry.job.name, {}, len(pending))
+        for future in pool.as_completed(list(pending)) if pending else ():
+            entry = pending.pop(future)
+            outcome = future.result()
+            counts[outcome["status"]] += 1
+            record(entry, outcome)
+            emit(outcome["status"], entry.job.name, results[entry.job.name], len(pending))
+    except KeyboardInterrupt:
+        for entry in pending.values():
+            manifest["jobs"][entry.job.name] = {
+                "status": "interrupted", "input": str(entry.job.input),
+                "output": str(entry.job.output), "inputs": entry.inputs,
+                "settings": entry.settings}
+        write_manifest(manifest_path, manifest)
+        raise
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    return {"jobs": results, "counts": counts, "seconds": time.perf_counter() - start,
+            "workers": workers, "threads_per_job": threads, "ok": counts["failed"] == 0}
+
+
+class _LocalPool:
+    """Worker processes on this machine (spawned: numba's threads do not survive a fork)."""
+
+    def __init__(self, workers: int):
+        self.pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+    def submit(self, fn, *args):
+        return self.pool.submit(fn, *args)
+
+    def as_completed(self, futures):
+        return concurrent.futures.as_completed(futures)
+
+    def shutdown(self):
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class _DaskPool:
+    """The jobs on a Dask distributed scheduler (``pip install 'baker[dask]'``)."""
+
+    def __init__(self, address: str):
+        try:
+            from distributed import Client
+        except ImportError:
+            raise BakerError("--executor dask://...: Dask is not installed; "
+                             "pip install 'baker[dask]'") from None
+        try:
+            self.client = Client(address, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise BakerError(f"--executor {address}: cannot reach the Dask scheduler "
+                             f"({exc}); start one or check the address") from None
+
+    def submit(self, fn, *args):
+        return self.client.submit(fn, *args, pure=False)
+
+    def as_completed(self, futures):
+        from distributed import as_completed
+
+        return as_completed(futures)
+
+    def shutdown(self):
+        self.client.close()
+
+
+def _executor(executor: str | None, workers: int):
+    if executor in (None, "local"):
+        return _LocalPool(workers)
+    if executor.startswith(("dask://", "tcp://")):
+        return _DaskPool("tcp://" + executor.split("://", 1)[1])
+    raise BakerError(f"--executor {executor}: expected 'local' or dask://HOST:PORT")
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _available_memory_mb() -> float | None:
+    """Memory available for new work, MiB (Linux ``MemAvailable``); None elsewhere."""
+    try:
+        with open("/proc/meminfo") as info:
+            for line in info:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
