@@ -2,7 +2,7 @@
 
     python benchmarks/bench_search.py [--scene tests/data/delft.glb]
         [--sections stages,buffer,texels,directions,threads] [--subset 20000]
-        [--sizes 512,1024,2048,4096,8192] [--counts 10000,...,4000000]
+        [--sizes 512,1024,2048,4096,8192] [--counts 10000,...,3000000]
 
 Each section prints one table:
 
@@ -15,7 +15,7 @@ Each section prints one table:
   ``--subset`` texels (brute force is linear in the buffer's side), and the
   hierarchical one on every texel;
 * ``texels``: the default search (near field and gaps, as the bake builds
-  them) on 10 thousand to 4 million texels of one bake at a density that
+  them) on 10 thousand to 3 million texels of one bake at a density that
   has that many (6 texels per metre on delft), 8 directions;
 * ``directions``: the default search on ``--subset`` texels at 4 to 128
   directions;
@@ -170,7 +170,7 @@ def main() -> None:
     parser.add_argument("--subset", type=int, default=20000, help="texels for the brute force "
                         "and the direction counts")
     parser.add_argument("--sizes", default="512,1024,2048,4096,8192")
-    parser.add_argument("--counts", default="10000,40000,160000,640000,2000000,4000000")
+    parser.add_argument("--counts", default="10000,40000,160000,640000,1280000,3000000")
     args = parser.parse_args()
     sections = args.sections.split(",")
     unknown = set(sections) - set(SECTIONS)

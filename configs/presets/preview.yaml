@@ -1,6 +1,6 @@
-# preview: the fastest bake within RMSE 0.02 of rays on the shared scenes (delft.glb
-# 0.016 in 6.8 to 10 s). Measured with baker tradeoff; the README's "Presets" shows the
-# table and `python benchmarks/presets.py` measures it again.
+# preview: the fastest bake within RMSE 0.02 of rays on all three shared scenes
+# (delft.glb: 0.016 in 8.5 s). Measured with baker tradeoff; the README's "Presets" shows
+# the table and `python benchmarks/presets.py` measures it again.
 #   baker bake scene.glb -o out/ --config configs/presets/preview.yaml
 shading:
   method: embree
