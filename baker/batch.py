@@ -183,7 +183,8 @@ def check_distinct(jobs: Sequence[BatchJob]) -> list[str]:
     problems, names, results = [], {}, {}
     for job in jobs:
         if job.name in names:
-            problems.append(f"jobs '{names[job.name]}' and '{job.name}': the same name twice")
+            problems.append(f"jobs '{names[job.name]}' and '{job.name}': the same name twice "
+                            "(two scenes of one stem?); give one of the jobs a name: of its own")
         names.setdefault(job.name, job.name)
         key = (str(Path(os.path.abspath(job.output))), job.input.stem)
         if key in results:

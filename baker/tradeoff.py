@@ -444,9 +444,11 @@ def plot_png(summary: dict) -> bytes | None:
         rays = summary["reference"]["settings"]["rays"]["samples"]
         axes.set_title(f"{summary['scene']}: error against time "
                        f"(reference: Embree, {rays} rays)")
+        axes.margins(x=0.25, y=0.15)  # room for the front's labels
         axes.grid(True, which="both", alpha=0.3)
         axes.legend(loc="best", fontsize=8)
         buffer = io.BytesIO()
+        figure.tight_layout()
         figure.savefig(buffer, format="png", metadata={"Software": "baker"})
     finally:
         plt.close(figure)

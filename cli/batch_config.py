@@ -133,7 +133,7 @@ class _Reader:
         presets = self.presets(top["presets"][1]) if "presets" in top else {}
         if "jobs" not in top:
             self.problems.append(((1, 1), "no 'jobs': list the scenes to bake, e.g. "
-                                          "jobs: [{input: city.glb, output: out/{stem}/}]"))
+                                          "jobs: [{input: city.glb, output: 'out/{stem}/'}]"))
             return empty
         jobs_node = top["jobs"][1]
         if not isinstance(jobs_node, yaml.SequenceNode) or not jobs_node.value:
@@ -156,20 +156,19 @@ class _Reader:
         entries = self.mapping(node, "presets")
         out = {}
         for name, (key_node, value_node) in (entries or {}).items():
-            settings = self.settings(value_node, f"preset '{name}'")
-            if settings is not None:
-                out[name] = settings
+            # None for one with problems: they are reported here, not again per job
+            out[name] = self.settings(value_node, f"preset '{name}'")
         return out
 
-    def preset(self, name: str, presets: dict, node) -> dict | None:
+    def preset(self, name: str, presets: dict, node, what: str) -> dict | None:
         if name in presets:
             return presets[name]
         built_in = BUILT_IN_PRESETS / f"{name}.yaml"
         if built_in.is_file():
             return read_yaml_file(str(built_in), "preset") or {}
         known = sorted({*presets, *(p.stem for p in BUILT_IN_PRESETS.glob("*.yaml"))})
-        self.problem(node, f"unknown preset '{name}'{did_you_mean(name, known)}; presets are "
-                           f"{', '.join(known) or 'none'}")
+        self.problem(node, f"{what}: unknown preset '{name}'{did_you_mean(name, known)}; "
+                           f"presets are {', '.join(known) or 'none'}")
         return None
 
     def job(self, node, index: int, defaults: dict, presets: dict) -> list[BatchJob]:
@@ -182,7 +181,7 @@ class _Reader:
             if key not in entries:
                 self.problem(node, f"{what}: no '{key}'; give the scene file (or a glob) "
                                    "and the output folder, e.g. {input: city.glb, output: "
-                                   "out/{stem}/}")
+                                   "'out/{stem}/'}")
                 ok = False
         data = dict(defaults)
         if "preset" in entries:
@@ -194,7 +193,7 @@ class _Reader:
                     self.problem(value_node, f"{what}: a preset is named by a string")
                     ok = False
                     continue
-                settings = self.preset(name, presets, value_node)
+                settings = self.preset(name, presets, value_node, what)
                 if settings is None:
                     ok = False
                     continue
@@ -231,7 +230,8 @@ class _Reader:
             job_name = scene.stem if name is None else (
                 name if len(inputs) == 1 else f"{name}/{scene.stem}")
             output = template.format(stem=scene.stem, name=name or scene.stem)
-            jobs.append(BatchJob(job_name, scene, self.folder / output, config))
+            jobs.append(BatchJob(job_name, Path(os.path.normpath(scene)),
+                                 Path(os.path.normpath(self.folder / output)), config))
         return jobs
 
     def template(self, node, what: str) -> str | None:
@@ -257,13 +257,14 @@ class _Reader:
         if not isinstance(value, str) or not value.strip():
             self.problem(node, f"{what}: 'input' must be a scene file or a glob")
             return []
-        pattern = str(self.folder / value) if not os.path.isabs(value) else value
+        pattern = os.path.normpath(self.folder / value)
         if glob.has_magic(value):
             found = sorted(Path(p) for p in glob.glob(pattern, recursive=True)
                            if Path(p).is_file() and Path(p).suffix.lower() in SCENE_SUFFIXES)
             if not found:
+                where = "" if os.path.isabs(value) else f" in {self.folder}"
                 self.problem(node, f"{what}: input '{value}' matches no scene file "
-                                   f"({', '.join(SCENE_SUFFIXES)}) in {self.folder}")
+                                   f"({', '.join(SCENE_SUFFIXES)}){where}")
             return found
         scene = Path(pattern)
         if not scene.is_file():
@@ -275,7 +276,7 @@ class _Reader:
         if entry is not None:
             value = self.value(entry[1])
             if isinstance(value, str) and value.strip():
-                return self.folder / value
+                return Path(os.path.normpath(self.folder / value))
             self.problem(entry[1], "'manifest' must be a file path, e.g. out/manifest.json")
         if not jobs:
             return self.folder / "manifest.json"

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from baker.config import BakeConfig, apply_overrides, config_from_dict
+from baker.config import BakeConfig, QualityOptions, apply_overrides, config_from_dict
 from baker.errors import BakerError, ConfigError
 
 from .yaml_input import parse_yaml, read_yaml_file
@@ -147,6 +147,11 @@ def _parsed_overrides(overrides: list[str], flag: str) -> dict:
 def load_config(path: str | None, overrides: list[str], flag: str = "--set") -> BakeConfig:
     """Read the YAML file and the overrides into one validated config; errors name the
     overrides by ``flag`` (the option they came from)."""
+    if path is not None and not Path(path).exists():
+        preset = Path(__file__).resolve().parents[1] / "configs" / "presets" / f"{path}.yaml"
+        if preset.is_file():
+            raise ConfigError(f"{path}: no such config file; the preset is "
+                              f"--config {preset}")
     data = {} if path is None else read_yaml_file(path)
     parsed = _parsed_overrides(overrides, flag)
     source = path or "config"
@@ -211,6 +216,10 @@ def _warn(report: dict, config: BakeConfig) -> None:
     to fit, what of the scene was read other than the file has it."""
     for note in report["notes"]:
         print(f"baker: note: {note}", file=sys.stderr)
+    if config.shading.method != "auto" and config.quality != QualityOptions():
+        print(f"baker: note: quality.target_rmse applies to method auto only; this bake is "
+              f"method {config.shading.method} (--set method=auto to bake to the target)",
+              file=sys.stderr)
     problem = report["atlas"]["cache_problem"]
     if problem:
         print(f"baker: warning: {problem}", file=sys.stderr)
@@ -358,6 +367,8 @@ def _batch(args) -> int:
 
     if args.jobs is not None and not 1 <= args.jobs <= 1024:
         raise ConfigError(f"--jobs {args.jobs}: expected 1 to 1024 bakes at once")
+    if args.executor != "local" and not args.executor.startswith(("dask://", "tcp://")):
+        raise ConfigError(f"--executor {args.executor}: expected 'local' or dask://HOST:PORT")
     batch = read_batch(args.batch_file)
     if args.dry_run:
         _print_plan(plan(batch.jobs, read_manifest(batch.manifest), args.force))
@@ -368,7 +379,7 @@ def _batch(args) -> int:
             return
         counts = (f"[{event.done + event.failed + event.skipped}/{event.total}: "
                   f"{event.done} done, {event.skipped} skipped, {event.failed} failed, "
-                  f"{event.running} running]")
+                  f"{event.running} to go]")
         what = {"skipped": f"skipped ({event.record.get('reason', '')})",
                 "done": f"baked in {event.record.get('seconds', 0):.1f} s",
                 "failed": f"failed: {event.record.get('error', '')}"}[event.kind]
@@ -484,6 +495,8 @@ def main(argv: list[str] | None = None) -> int:
         for line in getattr(exc, "problems", None) or [str(exc)]:
             print(f"baker: error: {line}", file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:  # the reader of our output went away (| head): nothing to say
+        return EXIT_IO
     except OSError as exc:  # the disk or the system failed us mid-bake (full, gone, ...)
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"baker: error: {where}{exc.strerror or exc}; the previous result, if any, is "

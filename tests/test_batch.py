@@ -227,3 +227,13 @@ def test_a_dask_cluster_bakes_what_the_local_pool_bakes(tmp_path, scenes):
                     == (tmp_path / "dask" / name / file).read_bytes())
     manifest = read_manifest(tmp_path / "dask" / "manifest.json")
     assert {j["status"] for j in manifest["jobs"].values()} == {"done"}
+
+
+def test_a_broken_preset_is_reported_once_where_it_is_written(tmp_path, scenes):
+    path = _write(tmp_path, "presets:\n  fine: {rays: {samples: abc}}\njobs:\n"
+                  "  - {input: scenes/house1-1.glb, output: out/, preset: [fine, draft]}\n")
+    proc = run("validate", path, cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"baker: error: {path}:2:26: preset 'fine': rays.samples = 'abc' is invalid; "
+        "expected an integer >= 1 and <= 65536"]
