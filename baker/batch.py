@@ -33,6 +33,7 @@ from .atomic import write_bytes_atomic
 from .config import BakeConfig
 from .errors import BakerError
 from .memory import added_peak_mb, reset_peak
+from .publish import file_sha256
 
 #: what a manifest says it is; a file at the manifest's path without it is not replaced
 MANIFEST_FORMAT = "baker batch manifest 1"
@@ -111,7 +112,7 @@ def input_digests(path: str | Path) -> dict[str, str]:
     digests = {}
     for file in input_files(path):
         try:
-            digests[str(file)] = _sha256(file)
+            digests[str(file)] = file_sha256(file)
         except OSError:
             digests[str(file)] = "missing"
     return digests
@@ -379,14 +380,6 @@ def _executor(executor: str | None, workers: int):
     if executor.startswith(("dask://", "tcp://")):
         return _DaskPool("tcp://" + executor.split("://", 1)[1])
     raise BakerError(f"--executor {executor}: expected 'local' or dask://HOST:PORT")
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _available_memory_mb() -> float | None:

@@ -136,7 +136,7 @@ class Publication:
         """Write a part with ``write(path)``; returns its visible, content-named name."""
         path = self.folder / name
         write(path)
-        named = content_name(name, _sha256(path)[:DIGEST_DIGITS])
+        named = content_name(name, file_sha256(path)[:DIGEST_DIGITS])
         os.replace(path, self.folder / named)
         self.parts.append(named)
         return named
@@ -335,7 +335,7 @@ def _entry(path: Path) -> dict:
     """What :data:`OWNED` records of a file: its digest, and its size, inode and
     modification time (which let a later check skip the digest)."""
     stat = path.stat()
-    return {"sha256": _sha256(path), "size": stat.st_size, "inode": stat.st_ino,
+    return {"sha256": file_sha256(path), "size": stat.st_size, "inode": stat.st_ino,
             "mtime_ns": stat.st_mtime_ns}
 
 
@@ -350,7 +350,7 @@ def _matches(path: Path, entries) -> bool:
         if any((e.get("inode"), e.get("mtime_ns")) == (stat.st_ino, stat.st_mtime_ns)
                for e in sized):
             return True
-        return bool(sized) and _sha256(path) in {e.get("sha256") for e in sized}
+        return bool(sized) and file_sha256(path) in {e.get("sha256") for e in sized}
     except OSError:
         return False
 
@@ -372,7 +372,8 @@ def _write_owned(store: Path, files: dict) -> None:
     os.replace(temporary, store / OWNED)
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: Path) -> str:
+    """SHA-256 of a file's contents, hex."""
     digest = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
