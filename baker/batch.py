@@ -302,7 +302,9 @@ def run_batch(jobs: Sequence[BatchJob], manifest_path: str | Path, workers: int 
             results[entry.job.name] = dict(manifest["jobs"][entry.job.name], action="skip",
                                            reason=entry.reason)
             emit("skipped", entry.job.name, results[entry.job.name], 0)
-    to_bake = [p for p in planned if p.action == "bake"]
+    # the largest scenes first: the longest job starts at once instead of last
+    to_bake = sorted((p for p in planned if p.action == "bake"),
+                     key=lambda p: -sum(_size(f) for f in p.inputs))
     pool = _executor(executor, workers) if to_bake else None
     pending = {}
     try:
@@ -380,6 +382,13 @@ def _executor(executor: str | None, workers: int):
     if executor.startswith(("dask://", "tcp://")):
         return _DaskPool("tcp://" + executor.split("://", 1)[1])
     raise BakerError(f"--executor {executor}: expected 'local' or dask://HOST:PORT")
+
+
+def _size(path: str) -> int:
+    try:
+        return os.path.getsize(path)
+    except OSError:
+        return 0
 
 
 def _available_memory_mb() -> float | None:
