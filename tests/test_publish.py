@@ -244,15 +244,17 @@ def _check_complete(out: Path, stem: str = "demo") -> int:
     """The folder holds one complete result of ``stem``, in regular files; returns its
     direction count."""
     report = json.loads((out / f"{stem}.bake.json").read_text())
-    directions = report["settings"]["horizon"]["directions"]
     gltf = pygltflib.GLTF2().load(str(out / f"{stem}.glb"))
     pages = [m.extras["lightmap_exr"] for m in gltf.materials]
-    for name in pages:
-        _, attributes = read_exr(out / name)
-        assert attributes["directions"] == directions  # the same generation as the report
-    # the report follows the switch (the GLB) by one rename: a kill between the two
-    # would leave the previous report, naming pages that are still there
-    assert pages == report["files"]["exr"]
+    found = {read_exr(out / name)[1]["directions"] for name in pages}
+    assert len(found) == 1  # every page the GLB names is of its generation
+    directions = found.pop()
+    if report["settings"]["horizon"]["directions"] == directions:
+        assert pages == report["files"]["exr"]
+    else:
+        # the report follows the switch (the GLB) by one rename: a kill between the two
+        # leaves the previous report, naming pages that are still there
+        assert all((out / name).is_file() for name in report["files"]["exr"])
     visible = {p.name for p in out.iterdir() if not p.name.startswith(".")}
     # pages of a commit killed before its switch may stand beside; they are baker's
     stray = visible - {*pages, f"{stem}.glb", f"{stem}.bake.json"}
