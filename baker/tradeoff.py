@@ -111,7 +111,9 @@ def grid_points(grid: Sequence[Mapping[str, Any]], base: BakeConfig,
                 source: str = "grid") -> list[SweepPoint]:
     """Every combination of every series of ``grid`` over ``base``, validated.
 
-    Combinations repeated across series are baked once.  Raises
+    Combinations repeated across series, or differing only in settings their method
+    does not read (``directions`` for Embree, ``samples`` for the horizon search),
+    are baked once.  Raises
     :class:`ConfigError` naming ``source`` and the series for a malformed
     series, an invalid setting, or one that changes the texels or the sky
     the reference judges (:data:`SHARED_SECTIONS`).
@@ -141,7 +143,7 @@ def grid_points(grid: Sequence[Mapping[str, Any]], base: BakeConfig,
                     raise ConfigError(f"{where}: changes '{section}' settings, which every "
                                       "point shares with the reference; sweep other settings "
                                       "and give these with --set")
-            identity = json.dumps(config.to_dict(), sort_keys=True)
+            identity = _bake_identity(config)
             if identity not in seen:
                 seen.add(identity)
                 points.append(SweepPoint(settings, config))
@@ -516,6 +518,18 @@ def _reference_digest(scene: Scene, config: BakeConfig) -> str:
                 digest.update(f"{array.dtype}{array.shape}".encode())
                 digest.update(array.tobytes())
     return digest.hexdigest()[:32]
+
+
+#: the section a method does not read: its settings there change nothing it bakes
+UNUSED_SECTION = {"embree": "horizon", "horizon": "rays"}
+
+
+def _bake_identity(config: BakeConfig) -> str:
+    """What a bake of ``config`` bakes: its settings but those its method does not read
+    (an Embree bake's directions), so that bakes differing only there are one point."""
+    settings = config.to_dict()
+    settings.pop(UNUSED_SECTION.get(config.shading.method, ""), None)
+    return json.dumps(settings, sort_keys=True)
 
 
 def _texel_keys(result) -> np.ndarray:

@@ -43,11 +43,12 @@ def test_the_grid_is_every_combination_of_each_series_once():
     base = BakeConfig()
     points = grid_points([{"method": "horizon", "directions": [8, 16], "cell_size": [0.25, 1]},
                           {"method": "horizon", "directions": 16, "cell_size": 0.25},
-                          {"method": "embree", "samples": [4, 16]}], base)
+                          {"method": "embree", "samples": [4, 16], "directions": [8, 32]}],
+                         base)
     assert [p.label for p in points] == [
         "method=horizon directions=8 cell_size=0.25", "method=horizon directions=8 cell_size=1",
         "method=horizon directions=16 cell_size=0.25", "method=horizon directions=16 cell_size=1",
-        "method=embree samples=4", "method=embree samples=16"]
+        "method=embree samples=4 directions=8", "method=embree samples=16 directions=8"]
     assert points[2].config.horizon.cell_size == 0.25 and points[-1].config.rays.samples == 16
     # the default grid spans 4 to 128 directions and 4 to 1024 rays, half and twice the cell
     default = grid_points(default_grid(base), base)
