@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import BakeConfig
+from .config import BakeConfig, differing_section
 from .errors import BakerError, ConfigError
 from .export import output_patterns
 from .images import encode_png, write_exr
@@ -60,10 +60,10 @@ def compare_file(path: str | Path | None, config: BakeConfig, against: BakeConfi
     -------
     dict, the comparison summary (:func:`compare_bakes` with the file names).
     """
-    for section in ("scene", "atlas"):
-        if getattr(config, section) != getattr(against, section):
-            raise ConfigError(f"compare: the two bakes differ in '{section}' settings, so their "
-                              "texels would differ; compare bakes of one scene and atlas")
+    section = differing_section(config, against, ("scene", "atlas"))
+    if section:
+        raise ConfigError(f"compare: the two bakes differ in '{section}' settings, so their "
+                          "texels would differ; compare bakes of one scene and atlas")
     scene = read_scene(path, config)
     check_output_folder(out_dir)
     out = Path(out_dir)

@@ -380,6 +380,12 @@ def config_from_dict(data: Mapping[str, Any] | None, source: str = "config") -> 
     return BakeConfig(**sections)
 
 
+def differing_section(a: BakeConfig, b: BakeConfig, sections) -> str | None:
+    """The first of ``sections`` (names) whose settings differ between two configs, or
+    None."""
+    return next((s for s in sections if getattr(a, s) != getattr(b, s)), None)
+
+
 def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any],
                     source: str = "--set") -> dict[str, Any]:
     """Merge ``{'key' or 'section.key': value}`` into a nested mapping (copied)."""

@@ -195,7 +195,8 @@ def choose_method(work: Work, advance) -> dict:
     chosen = sample_texels(mesh, config.estimate.texels or EstimateOptions().texels,
                            config.estimate.estimate_seed)
     position, normal = texels.position[chosen], texels.normal[chosen]
-    ids, weighting = work.texel_ids[chosen], config.sky.weighting
+    face_normal, ids = texels.face_normal[chosen], work.texel_ids[chosen]
+    weighting = config.sky.weighting
     # seeds other than the ray bake's: an Embree candidate must not share its reference's rays
     first, second, inside, _ = traced_pair(
         work.ray_scene, work.face_cross, position, normal, ids,
@@ -208,7 +209,7 @@ def choose_method(work: Work, advance) -> dict:
         start = time.perf_counter()
         if candidate.method == "horizon":
             visibility, _ = texel_sky_visibility(
-                work.buffer, position, normal, texels.face_normal[chosen], ids,
+                work.buffer, position, normal, face_normal, ids,
                 candidate.settings["directions"], config.horizon.search, weighting,
                 surface_offset=work.epsilon)
             keep = ~inside
@@ -226,7 +227,7 @@ def choose_method(work: Work, advance) -> dict:
     # one texel each first: loading the compiled kernels is no candidate's cost
     warm_up = slice(0, 1)
     texel_sky_visibility(work.buffer, position[warm_up], normal[warm_up],
-                         texels.face_normal[chosen][warm_up], ids[warm_up], 1,
+                         face_normal[warm_up], ids[warm_up], 1,
                          config.horizon.search, weighting, surface_offset=work.epsilon)
     ray_sky_visibility(work.ray_scene, work.face_cross, position[warm_up], normal[warm_up],
                        ids[warm_up], 1, weighting, None, config.rays.seed, work.epsilon)

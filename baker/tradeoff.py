@@ -31,7 +31,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .compare import error_groups
-from .config import BakeConfig, SceneOptions, apply_overrides, config_from_dict
+from .config import (BakeConfig, SceneOptions, apply_overrides, config_from_dict,
+                     differing_section)
 from .errors import BakerError, ConfigError
 from .memory import added_peak_mb, reset_peak
 from .pipeline import bake, check_output_folder, read_scene
@@ -138,11 +139,11 @@ def grid_points(grid: Sequence[Mapping[str, Any]], base: BakeConfig,
             settings = dict(zip((key for key, _ in axes), combination))
             data = apply_overrides(base_data, settings, where)
             config = config_from_dict(data, where)
-            for section in SHARED_SECTIONS:
-                if getattr(config, section) != getattr(base, section):
-                    raise ConfigError(f"{where}: changes '{section}' settings, which every "
-                                      "point shares with the reference; sweep other settings "
-                                      "and give these with --set")
+            section = differing_section(config, base, SHARED_SECTIONS)
+            if section:
+                raise ConfigError(f"{where}: changes '{section}' settings, which every "
+                                  "point shares with the reference; sweep other settings "
+                                  "and give these with --set")
             identity = _bake_identity(config)
             if identity not in seen:
                 seen.add(identity)
@@ -157,10 +158,10 @@ def reference_config(base: BakeConfig, settings: Mapping[str, Any] | None = None
     overrides = {"method": "embree", "samples": REFERENCE_SAMPLES, "seed": REFERENCE_SEED,
                  **(settings or {})}
     config = config_from_dict(apply_overrides(base.to_dict(), overrides, source), source)
-    for section in SHARED_SECTIONS:
-        if getattr(config, section) != getattr(base, section):
-            raise ConfigError(f"{source}: changes '{section}' settings, which the reference "
-                              "shares with every point; give them with --set")
+    section = differing_section(config, base, SHARED_SECTIONS)
+    if section:
+        raise ConfigError(f"{source}: changes '{section}' settings, which the reference "
+                          "shares with every point; give them with --set")
     return config
 
 
@@ -236,7 +237,7 @@ def sweep(scene: Scene, points: Sequence[SweepPoint], reference: BakeConfig,
             again = bake_one(point.label, point.config)
             if sum(again.report["seconds"].values()) < sum(result.report["seconds"].values()):
                 result = again
-        keys = _texel_keys(result)
+        keys = texel_keys(result)
         if not np.array_equal(keys, ref["keys"]):
             if not ref["cached"]:
                 raise BakerError(f"{point.label}: its bake has other texels than the "
@@ -303,10 +304,10 @@ def tradeoff_file(path: str | Path | None, base: BakeConfig, out_dir: str | Path
     """
     points = grid_points(default_grid(base) if grid is None else grid, base, grid_source)
     reference = reference_config(base) if reference is None else reference
-    for section in SHARED_SECTIONS:
-        if getattr(reference, section) != getattr(base, section):
-            raise ConfigError(f"tradeoff: the reference differs in '{section}' settings from "
-                              "the bakes it judges; give both the same")
+    section = differing_section(reference, base, SHARED_SECTIONS)
+    if section:
+        raise ConfigError(f"tradeoff: the reference differs in '{section}' settings from "
+                          "the bakes it judges; give both the same")
     scene = read_scene(path, base)
     check_output_folder(out_dir)
     refuse_foreign_outputs(out_dir, scene.name, tradeoff_patterns(scene.name), kind="tradeoff")
@@ -487,7 +488,7 @@ def _cached_reference(scene: Scene, config: BakeConfig, cache_dir, bake_referenc
             except (OSError, KeyError, ValueError):
                 pass  # a damaged entry is baked again
     result = bake_reference()
-    ref = {"keys": _texel_keys(result), "visibility": result.visibility,
+    ref = {"keys": texel_keys(result), "visibility": result.visibility,
            "inside": result.inside, "seconds": float(sum(result.report["seconds"].values())),
            "cached": False}
     if path is not None:
@@ -532,7 +533,7 @@ def _bake_identity(config: BakeConfig) -> str:
     return json.dumps(settings, sort_keys=True)
 
 
-def _texel_keys(result) -> np.ndarray:
+def texel_keys(result) -> np.ndarray:
     """(N, 3) int32 page, column and row of every texel: what identifies a bake's texels."""
     t = result.texels
     return np.column_stack([t.page, t.x, t.y]).astype(np.int32)

@@ -51,10 +51,11 @@ import numpy as np
 import yaml
 
 from baker.compare import error_stats
-from baker.config import config_from_overrides
+from baker.config import config_from_overrides, differing_section
 from baker.pipeline import BakeResult, bake
 from baker.scene import Scene, load_scene
 from baker.shapes import village_scene
+from baker.tradeoff import texel_keys
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
 
@@ -115,16 +116,10 @@ def reference_settings(atlas: dict, samples: int, seed: int = 0) -> dict:
 def check_comparable(settings: dict, atlas: dict) -> None:
     """Refuse bake settings whose texels or sky differ from the reference's."""
     config, ref = config_from_overrides(settings), config_from_overrides(atlas)
-    for section in ("scene", "atlas", "sky"):
-        if getattr(config, section) != getattr(ref, section):
-            raise SystemExit(f"--set: the bakes are compared with the reference's '{section}' "
-                             "settings; leave them unchanged")
-
-
-def texel_keys(result: BakeResult) -> np.ndarray:
-    """(N, 3) page, column and row of every texel: what identifies a bake's texels."""
-    t = result.texels
-    return np.column_stack([t.page, t.x, t.y])
+    section = differing_section(config, ref, ("scene", "atlas", "sky"))
+    if section:
+        raise SystemExit(f"--set: the bakes are compared with the reference's '{section}' "
+                         "settings; leave them unchanged")
 
 
 def reference(scene: Scene, atlas: dict, samples: int,

@@ -478,19 +478,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate)
+    commands = {"bake": _bake, "compare": _compare, "preview": _preview,
+                "tradeoff": _tradeoff, "batch": _batch, "validate": _validate}
     try:
-        if args.command == "bake":
-            return _bake(args)
-        if args.command == "compare":
-            return _compare(args)
-        if args.command == "preview":
-            return _preview(args)
-        if args.command == "tradeoff":
-            return _tradeoff(args)
-        if args.command == "batch":
-            return _batch(args)
-        if args.command == "validate":
-            return _validate(args)
+        return commands[args.command](args)
     except BakerError as exc:
         for line in getattr(exc, "problems", None) or [str(exc)]:
             print(f"baker: error: {line}", file=sys.stderr)
@@ -512,7 +503,6 @@ def main(argv: list[str] | None = None) -> int:
     except _Terminated:
         print(f"baker: terminated; {_WHOLE}", file=sys.stderr)
         return EXIT_TERMINATED
-    return EXIT_USAGE
 
 
 if __name__ == "__main__":
