@@ -13,8 +13,9 @@ A crossed level-0 cell is answered in one of two ways:
 
 * in the near field (the ray enters it within ``buffer.near_field``), from
   the triangles over it: each meets the vertical half-plane of the azimuth in
-  a segment, whose part inside the cell's crossing blocks an exact band of
-  tangents; the receiver's own cell included;
+  a segment, whose part within the near field blocks an exact band of
+  tangents, sectioned once per ray however many of its cells the ray crosses;
+  the receiver's own cell included;
 * beyond, as a solid column seen at the middle of the ray's crossing,
   ``(H - z) / t_mid`` (the seed paper's buffer), or by the segment rule where
   the column has gaps.
@@ -57,6 +58,14 @@ NEAR_FIELD_CELLS = 80
 #: offset only if the columns right beside them are not used (measured on TestScene
 #: against Embree: RMSE 0.158 at 0.02 cells, worse than plain columns' 0.124; 0.018 at 4)
 NEAR_FIELD_MIN_CELLS = 4
+
+#: slots of the per-receiver table of triangles already sectioned on the current ray
+#: (a power of two; measured on delft: 32 and 64 alike, 256 5% slower)
+SECTIONED_SLOTS = 64
+
+#: bits of a ray's index in that table's keys (``id << RAY_BITS | ray``): the most
+#: directions a search takes is 2**RAY_BITS
+RAY_BITS = 16
 
 #: receivers per work item of the parallel search (measured: 1024 beats static halves by 5-8%)
 PARALLEL_CHUNK = 1024
@@ -264,6 +273,8 @@ def _profile_in_order(buffer, points, gx, gy, normals, phi0, directions, search,
     """:class:`HorizonProfile` of receivers (N, 3) with their grid coordinates, as ordered."""
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
+    if not 1 <= directions <= 1 << RAY_BITS:
+        raise ValueError(f"directions must be 1 to {1 << RAY_BITS}, got {directions}")
     out = np.empty((len(gx), directions), np.float32)
     hidden = np.zeros(len(gx))
     merged = np.zeros(len(gx), np.int64)
@@ -332,6 +343,7 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, points, gx,
             oy += 1e-7
         nx, ny, nz = normals[n, 0], normals[n, 1], normals[n, 2]
         bands = np.empty((BAND_CAPACITY, 2))
+        sectioned = np.full(SECTIONED_SLOTS, -1, np.int64)
         hidden_sky = 0.0
         merges = 0
         # direction k by rotating direction k-1 by dphi: one cos/sin per receiver
@@ -354,7 +366,7 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, points, gx,
             best, count, m = _march(values, offsets, widths, heights, top, mroot, cell,
                                     gap_start, gaps, layered, ox, oy, points[n], dx, dy,
                                     tangent, hierarchical, bands, near_cells, cell_start,
-                                    cell_triangles, cell_tops, triangles)
+                                    cell_triangles, cell_tops, triangles, sectioned, k)
             out[n, k] = np.arctan(best)
             merges += m
             # the sky hidden by blocked bands above the lowest one (floating geometry)
@@ -371,12 +383,12 @@ def _search(values, offsets, widths, heights, cell, gap_start, gaps, points, gx,
 @numba.njit(cache=True)
 def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, layered,
            ox, oy, point, dx, dy, best, hierarchical, bands, near_cells, cell_start,
-           cell_triangles, cell_tops, triangles):
-    """March one ray from ``point`` (metres; (ox, oy) in cells): the tangent of the top
-    of the lowest blocked band, from ``best``.
+           cell_triangles, cell_tops, triangles, sectioned, ray):
+    """March one ray (index ``ray`` of its receiver) from ``point`` (metres; (ox, oy)
+    in cells): the tangent of the top of the lowest blocked band, from ``best``.
 
     Tangents are (height - z) / horizontal distance.  A cell the ray enters
-    within ``near_cells`` blocks what its triangles do inside the crossing
+    within ``near_cells`` blocks what its triangles do within the near field
     (:func:`_cell_sections`), from the receiver's own cell on.  Beyond, a solid column (a cell
     without gaps) blocks every tangent below (H - z) / t_mid, its top seen at
     the middle of the ray's crossing [t_in, t_out] (a wall anywhere in the
@@ -415,6 +427,10 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
             j += sy
     level = 0
     merged = 0
+    # the near field ends at the exit of the cell the ray is in at near_cells: the
+    # triangles' sections stop there, where the columns take over
+    near_end = min((np.floor(ox + near_cells * dx) + bx - ox) * inv_dx,
+                   (np.floor(oy + near_cells * dy) + by - oy) * inv_dy) * cell
     while i >= 0 and i < w0 and j >= 0 and j < h0:
         t_in = max((i + 1 - bx - ox) * inv_dx, (j + 1 - by - oy) * inv_dy)
         if hierarchical:
@@ -464,8 +480,8 @@ def _march(values, offsets, widths, heights, top, mroot, cell, gap_start, gaps, 
             if height - z > best * t_in * cell:
                 best, count, m = _cell_sections(cell_start[c], cell_start[c + 1],
                                                 cell_triangles, cell_tops, triangles, point,
-                                                dx, dy, t_in * cell, t_out * cell, best,
-                                                bands, count)
+                                                dx, dy, t_in * cell, near_end, best, bands,
+                                                count, sectioned, ray)
                 merged += m
         elif height > -np.inf:
             first = gap_start[c] if layered else 0
@@ -564,19 +580,33 @@ def _insert(lower, upper, bands, count):
 
 
 @numba.njit(cache=True, inline="always")
-def _cell_sections(first, last, ids, tops, triangles, point, dx, dy, t_lo, t_hi, best,
-                   bands, count):
-    """Blocked bands of one azimuth from the triangles ``ids[first:last]`` of a crossed
-    cell, within its crossing [t_lo, t_hi] (metres).  They come highest first by
-    ``tops``, so the first whose top cannot rise above the best tangent ends the
-    cell.  Returns (best, bands in use, bands joined)."""
+def _cell_sections(first, last, ids, tops, triangles, point, dx, dy, t_lo, near_end, best,
+                   bands, count, sectioned, ray):
+    """Blocked bands of one azimuth from the triangles ``ids[first:last]`` of a cell the
+    ray enters at ``t_lo`` (metres).
+
+    Each triangle blocks its whole section up to ``near_end`` (metres), the
+    same band whichever of its cells the ray meets it in, so a triangle over
+    several crossed cells is sectioned once: ``sectioned`` ((S,) int64, per
+    receiver) remembers ``id << RAY_BITS | ray`` by ``id mod S`` (a collision only
+    sections a triangle again, which adds nothing).  The band does not depend
+    on the cell, so both traversals find the same bands.  Triangles come
+    highest first by ``tops`` (their top over this cell), so the first whose top
+    cannot rise above the best tangent ends the cell.  Returns (best, bands in
+    use, bands joined).
+    """
     merged = 0
     z = point[2]
     for e in range(first, last):
         if tops[e] - z <= best * t_lo:
             break
-        found, lower, upper = _section(triangles[ids[e]], point, dx, dy, max(t_lo, 1e-12),
-                                       t_hi)
+        f = ids[e]
+        slot = f & (len(sectioned) - 1)
+        key = (np.int64(f) << RAY_BITS) | ray
+        if sectioned[slot] == key:
+            continue
+        sectioned[slot] = key
+        found, lower, upper = _section(triangles[f], point, dx, dy, 1e-12, near_end)
         if found:
             best, count, m = _block(lower, upper, best, bands, count)
             merged += m
@@ -627,7 +657,7 @@ def _section(tri, point, dx, dy, t_lo, t_hi):
     hi_t = min(t1, t_hi)
     if hi_t < lo_t:
         return False, 0.0, 0.0
-    if t1 - t0 > 1e-12 * t_hi:
+    if t1 - t0 > 1e-12 * hi_t:
         za = z0 + (z1 - z0) * (lo_t - t0) / (t1 - t0)
         zb = z0 + (z1 - z0) * (hi_t - t0) / (t1 - t0)
         ta = (za - pz) / lo_t
