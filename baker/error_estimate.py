@@ -95,13 +95,14 @@ def estimate_error(visibility: np.ndarray, first: np.ndarray, second: np.ndarray
         mean_abs_low=float(abs_low), mean_abs_high=float(abs_high))
 
 
-def traced_pair(ray_scene, face_cross, positions, normals, texel_ids, samples: int,
-                weighting: str, max_distance, seed: int, epsilon: float):
-    """Two independent ray estimates of each texel's visibility, ``samples // 2`` rays
-    each (seeds ``seed`` and ``seed + 1``), and whether either found it inside
-    geometry; returns (first, second, inside, rays)."""
+def traced_pair(ray_scene, face_cross, origins, normals, texel_ids, samples: int,
+                weighting: str, max_distance, seed: int):
+    """Two independent ray estimates of each texel's visibility from ``origins`` (see
+    :func:`baker.raysky.ray_sky_visibility`), ``samples // 2`` rays each (seeds
+    ``seed`` and ``seed + 1``), and whether either found it inside geometry;
+    returns (first, second, inside, rays)."""
     half = max(1, samples // 2)
-    runs = [ray_sky_visibility(ray_scene, face_cross, positions, normals, texel_ids, half,
-                               weighting, max_distance, s, epsilon) for s in (seed, seed + 1)]
+    runs = [ray_sky_visibility(ray_scene, face_cross, origins, normals, texel_ids, half,
+                               weighting, max_distance, s) for s in (seed, seed + 1)]
     return (runs[0].visibility, runs[1].visibility, runs[0].inside | runs[1].inside,
             runs[0].rays + runs[1].rays)

@@ -35,6 +35,7 @@ import numba
 import numpy as np
 
 from .heightbuffer import HeightBuffer
+from .rays import surface_points
 from .sequences import hash_uniform
 from .sky import WEIGHTINGS, sector_sky, sky_visibility
 
@@ -133,7 +134,8 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
                          surface_offset: float | None = None, progress=None) -> np.ndarray:
     """Sky visibility of lightmap texels by the horizon search.
 
-    Offsets the receivers (off the surface with a near field, by
+    Offsets the receivers (off the surface with a near field, as
+    :func:`baker.rays.surface_points` moves ray origins; by
     :func:`receiver_points` for columns only), rotates each texel's
     direction set (:func:`direction_offsets`), orders the texels once in
     Morton order of their buffer cell (spatial locality keeps the pyramid in
@@ -153,10 +155,9 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     weighting : {'cosine', 'solid_angle'}
         See :func:`baker.sky.sky_visibility`.
     surface_offset : float, optional
-        How far off its surface, along the normal, a texel sees from when
-        the buffer has a near field, metres: the ray bake's origin offset, so
-        both see coplanar and touching geometry alike.  Default
-        ``SURFACE_OFFSET`` cells.
+        How far off its surface a texel sees from when the buffer has a near
+        field, metres: the ray bake's origin offset, so both see coplanar and
+        touching geometry alike.  Default ``SURFACE_OFFSET`` cells.
     progress : callable(done, total), optional
         Called after each chunk.
 
@@ -175,7 +176,7 @@ def texel_sky_visibility(buffer: HeightBuffer, positions: np.ndarray, normals: n
     # triangles are seen from the surface itself; the slope-scaled offset keeps
     # columns around a receiver from shadowing it, so only a buffer of columns needs it
     if buffer.near_field > 0:
-        receivers = positions + normals * surface_offset
+        receivers = surface_points(positions, normals, face_normals, surface_offset)
     else:
         receivers = receiver_points(positions, normals, buffer.cell_size, face_normals)
     gx, gy = _grid_coordinates(buffer, receivers)

@@ -67,6 +67,29 @@ class RayScene:
         return out
 
 
+def surface_points(points: np.ndarray, normals: np.ndarray, face_normals: np.ndarray,
+                   epsilon: float) -> np.ndarray:
+    """Where a texel sees from: its point moved ``epsilon`` off its surface.
+
+    The move is along the face's (geometric) normal, turned to the side its
+    shading normal is on (winding says nothing of the side seen).  Not along
+    the shading normal: that can lie in the face's plane or lean past it
+    (smooth normals over a crease; a gable wall carrying a roof's normals),
+    and would leave the point on or behind the very surface it lies on, where
+    every ray meets that surface at once.  Rays and the horizon search see
+    from the same points.
+
+    Parameters
+    ----------
+    points, normals, face_normals : (N, 3) float64
+        Texel positions, unit shading normals and unit face normals.
+    epsilon : float
+        Metres (:func:`surface_epsilon`).
+    """
+    side = np.where(np.einsum("ij,ij->i", normals, face_normals) < 0.0, -epsilon, epsilon)
+    return points + face_normals * side[:, None]
+
+
 def surface_epsilon(extent: float, texel_size: float) -> float:
     """Distance to move ray origins off a surface (embreex has no tnear).
 

@@ -110,10 +110,10 @@ def _directions(normals, shift, base, cosine, out, sky):
             out[i, s, 2] = dz
 
 
-def ray_sky_visibility(scene: RayScene, face_normals: np.ndarray, points: np.ndarray,
+def ray_sky_visibility(scene: RayScene, face_normals: np.ndarray, origins: np.ndarray,
                        normals: np.ndarray, texel_ids: np.ndarray, samples: int,
                        weighting: str = "cosine", max_distance: float | None = None,
-                       seed: int = 0, epsilon: float = 1e-4, progress=None) -> RayVisibility:
+                       seed: int = 0, progress=None) -> RayVisibility:
     """Sky visibility of texels by ray casting.
 
     Parameters
@@ -123,8 +123,11 @@ def ray_sky_visibility(scene: RayScene, face_normals: np.ndarray, points: np.nda
     face_normals : (F, 3) float
         Geometric normal of each triangle of ``scene`` (orientation decides
         back-face hits).
-    points, normals : (N, 3) float64
-        Texel positions (scene-centred) and unit normals.
+    origins : (N, 3) float64
+        Where the texels see from (scene-centred): their positions moved off
+        the surface (:func:`baker.rays.surface_points`).
+    normals : (N, 3) float64
+        Unit shading normals: they orient each texel's hemisphere.
     texel_ids : (N,) int
         Stable texel ids (they seed each texel's directions).
     samples : int
@@ -134,11 +137,9 @@ def ray_sky_visibility(scene: RayScene, face_normals: np.ndarray, points: np.nda
         Ray length in metres; None is infinite (sky visibility), a finite
         value gives ambient occlusion.
     seed : int
-    epsilon : float
-        Offset of the ray origins along the normal, metres.
     progress : callable(done, total), optional
     """
-    n = len(points)
+    n = len(origins)
     visible = np.zeros(n, np.int64)
     traced = np.zeros(n, np.int64)
     back = np.zeros(n, np.int64)
@@ -151,9 +152,9 @@ def ray_sky_visibility(scene: RayScene, face_normals: np.ndarray, points: np.nda
         count = part.stop - part.start
         per_texel = sky.sum(axis=1)
         texel = np.repeat(np.arange(count), per_texel)
-        origins = (points[part] + normals[part] * epsilon).astype(np.float32)[texel]
+        starts = origins[part].astype(np.float32)[texel]
         dirs = d[sky]
-        prim = scene.first_hit(origins, dirs, length)
+        prim = scene.first_hit(starts, dirs, length)
         traced[part] = per_texel
         _tally(texel, prim, dirs, face_normals, visible[part], back[part])
         if progress is not None:

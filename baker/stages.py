@@ -25,7 +25,7 @@ from .horizon import (NEAR_FIELD_CELLS, NEAR_FIELD_MIN_CELLS, receiver_points,
 from .kept_atlas import kept_atlas
 from .material_occlusion import material_occlusion
 from .raster import Texels, rasterise_atlas
-from .rays import RayScene, surface_epsilon
+from .rays import RayScene, surface_epsilon, surface_points
 from .raysky import ray_sky_visibility
 from .scene import Scene
 from .seams import seam_samples, seam_step, stitch
@@ -67,6 +67,8 @@ class Work:
     texel_density: float = 0.0
     ray_scene: RayScene | None = None
     epsilon: float = 0.0
+    #: (N, 3) where each texel sees from: its point ``epsilon`` off its surface
+    viewpoint: np.ndarray | None = None
     covered: np.ndarray | None = None
     searched: np.ndarray | None = None
     traced: np.ndarray | None = None
@@ -134,15 +136,17 @@ def find_covered(work: Work, advance) -> dict:
     extent = float(np.linalg.norm(work.hi - work.lo))
     epsilon = surface_epsilon(extent, 1.0 / work.config.atlas.texels_per_unit)
     ray_scene = RayScene(work.corners, threads=work.threads)
-    covered = ray_scene.occluded(texels.position + texels.normal * epsilon,
-                                 np.broadcast_to([0.0, 0.0, 1.0], texels.position.shape))
+    viewpoint = surface_points(texels.position, texels.normal, texels.face_normal, epsilon)
+    covered = ray_scene.occluded(viewpoint, np.broadcast_to([0.0, 0.0, 1.0],
+                                                            texels.position.shape))
     searched = np.full(len(texels), method != "embree")
     reasons = {"method embree": len(texels)} if method == "embree" else {}
     if method == "hybrid" and work.config.horizon.near_field == 0:
         # plain columns are blind under eaves: those texels are traced, not searched
         searched = ~covered
         reasons = {"covered, no near field": int(covered.sum())}
-    return {"epsilon": epsilon, "ray_scene": ray_scene, "covered": covered,
+    return {"epsilon": epsilon, "viewpoint": viewpoint, "ray_scene": ray_scene,
+            "covered": covered,
             "searched": searched, "traced": ~searched, "trace_reasons": reasons,
             "inside": np.zeros(len(texels), bool),
             "channels": {"visibility": np.zeros(len(texels))}}
@@ -198,9 +202,10 @@ def choose_method(work: Work, advance) -> dict:
     face_normal, ids = texels.face_normal[chosen], work.texel_ids[chosen]
     weighting = config.sky.weighting
     # seeds other than the ray bake's: an Embree candidate must not share its reference's rays
+    viewpoint = work.viewpoint[chosen]
     first, second, inside, _ = traced_pair(
-        work.ray_scene, work.face_cross, position, normal, ids,
-        config.estimate.estimate_samples, weighting, None, config.rays.seed + 1, work.epsilon)
+        work.ray_scene, work.face_cross, viewpoint, normal, ids,
+        config.estimate.estimate_samples, weighting, None, config.rays.seed + 1)
     scale = len(texels) / max(1, len(chosen))
     weighed = 0
 
@@ -214,9 +219,9 @@ def choose_method(work: Work, advance) -> dict:
                 surface_offset=work.epsilon)
             keep = ~inside
         else:
-            found = ray_sky_visibility(work.ray_scene, work.face_cross, position, normal, ids,
-                                       candidate.settings["samples"], weighting, None,
-                                       config.rays.seed, work.epsilon)
+            found = ray_sky_visibility(work.ray_scene, work.face_cross, viewpoint, normal,
+                                       ids, candidate.settings["samples"], weighting, None,
+                                       config.rays.seed)
             visibility, keep = found.visibility, ~inside & ~found.inside
         candidate.predicted_seconds = (time.perf_counter() - start) * scale
         candidate.estimate = estimate_error(visibility[keep], first[keep], second[keep],
@@ -229,8 +234,8 @@ def choose_method(work: Work, advance) -> dict:
     texel_sky_visibility(work.buffer, position[warm_up], normal[warm_up],
                          face_normal[warm_up], ids[warm_up], 1,
                          config.horizon.search, weighting, surface_offset=work.epsilon)
-    ray_sky_visibility(work.ray_scene, work.face_cross, position[warm_up], normal[warm_up],
-                       ids[warm_up], 1, weighting, None, config.rays.seed, work.epsilon)
+    ray_sky_visibility(work.ray_scene, work.face_cross, viewpoint[warm_up], normal[warm_up],
+                       ids[warm_up], 1, weighting, None, config.rays.seed)
     best, reason, measured = choose(measure, config.quality.target_rmse)
     if best.method == "horizon":
         resolved = dataclasses.replace(
@@ -298,9 +303,9 @@ def trace(work: Work, advance) -> dict:
         return {}
     texels, opt = work.texels, work.config.rays
     found = ray_sky_visibility(
-        work.ray_scene, work.face_cross, texels.position[index], texels.normal[index],
+        work.ray_scene, work.face_cross, work.viewpoint[index], texels.normal[index],
         work.texel_ids[index], opt.samples, work.config.sky.weighting, opt.max_distance,
-        opt.seed, work.epsilon, progress=advance)
+        opt.seed, progress=advance)
     work.channels["visibility"][index] = found.visibility
     work.inside[index] = found.inside
     # rays + known_blocked = texels x samples: a direction below the horizon (or, for
@@ -321,9 +326,9 @@ def estimate(work: Work, advance) -> dict:
     chosen = sample_texels(mesh, opt.texels, opt.estimate_seed)
     hybrid = work.config.shading.method == "hybrid"
     first, second, inside, rays = traced_pair(
-        work.ray_scene, work.face_cross, texels.position[chosen], texels.normal[chosen],
+        work.ray_scene, work.face_cross, work.viewpoint[chosen], texels.normal[chosen],
         work.texel_ids[chosen], opt.estimate_samples, work.config.sky.weighting,
-        work.config.rays.max_distance if hybrid else None, opt.estimate_seed, work.epsilon)
+        work.config.rays.max_distance if hybrid else None, opt.estimate_seed)
     keep = ~inside & ~work.inside[chosen]
     visibility = work.channels["visibility"][chosen]
 

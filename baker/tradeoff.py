@@ -49,8 +49,8 @@ REFERENCE_SEED = 1
 #: sections the sweep may not change: texels and sky are judged against the reference's
 SHARED_SECTIONS = ("scene", "atlas", "sky")
 
-#: version of the cached reference's format and meaning
-REFERENCE_CACHE_VERSION = "1"
+#: version of the cached reference's format and meaning (2: rays from baker.rays.surface_points)
+REFERENCE_CACHE_VERSION = "2"
 
 #: the settings a reference's visibility depends on, by its method (not the output's,
 #: the estimate's or the quality target's), which key its cache entry
