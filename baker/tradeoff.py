@@ -222,8 +222,8 @@ def sweep(scene: Scene, points: Sequence[SweepPoint], reference: BakeConfig,
                     progress=None if progress is None
                     else (lambda event: progress(label, event)))
 
-    ref = _cached_reference(scene, reference, cache_dir, lambda: bake_one("reference",
-                                                                           reference))
+    ref = cached_reference(scene, reference, cache_dir, lambda: bake_one("reference",
+                                                                          reference))
     if progress is not None:
         progress("reference", PointDone(0, len(points), {"seconds": ref["seconds"],
                                                          "cached": ref["cached"]}))
@@ -243,7 +243,7 @@ def sweep(scene: Scene, points: Sequence[SweepPoint], reference: BakeConfig,
                 raise BakerError(f"{point.label}: its bake has other texels than the "
                                  "reference's; the two must share scene and atlas settings")
             # a cache entry of another atlas (an older unwrap): bake the reference again
-            ref = _cached_reference(scene, reference, cache_dir,
+            ref = cached_reference(scene, reference, cache_dir,
                                     lambda: bake_one("reference", reference), refresh=True)
         valid = ~(ref["inside"] | result.inside)
         difference = result.visibility - ref["visibility"]
@@ -471,7 +471,7 @@ def _warm_up(points: Sequence[SweepPoint], cancel, threads) -> None:
                                        scene=SceneOptions()), cancel=cancel, threads=threads)
 
 
-def _cached_reference(scene: Scene, config: BakeConfig, cache_dir, bake_reference,
+def cached_reference(scene: Scene, config: BakeConfig, cache_dir, bake_reference,
                       refresh: bool = False) -> dict:
     """The reference's texel keys, visibility and inside flags, from the cache when an
     entry for this scene content and these settings is there (and ``refresh`` is

@@ -10,13 +10,12 @@ the Embree bake at each of ``--embree-samples``, and prints one table: a row
 per texel class with its texels compared (to the first bake), a column group
 per bake with mean |d|, RMSE, p95 |d| and mean d, where d = bake - reference.
 
-The reference is the Embree bake at ``--reference-samples``, with the same
-scene and atlas settings (2 texels per metre for delft, 4 for the village)
-and its own seed (``REFERENCE_SEED``), so its noise is independent of the
-Embree bakes it judges.  Its visibility is cached in ``$BAKER_CACHE_DIR``
-(default ``~/.cache/baker``) as
-``reference-<scene>-<texels per unit>-<samples>-seed<seed>.npy``, with the texels'
-page, column and row, so a later run reuses it while the atlas is the same.
+The reference is ``baker tradeoff``'s: the Embree bake at
+``--reference-samples``, with the same scene and atlas settings (2 texels per
+metre for delft, 4 for the village) and its own seed
+(``baker.tradeoff.REFERENCE_SEED``), so its noise is independent of the
+Embree bakes it judges.  It is cached as that command caches it, in
+``$BAKER_CACHE_DIR/reference/`` (default ``~/.cache/baker``).
 Texels inside geometry (by the reference's or the bake's rays) are left out,
 as ``baker compare`` does.  The overrides may not change the scene, atlas or
 sky settings, which the reference shares.
@@ -55,7 +54,7 @@ from baker.config import config_from_overrides, differing_section
 from baker.pipeline import BakeResult, bake
 from baker.scene import Scene, load_scene
 from baker.shapes import village_scene
-from baker.tradeoff import texel_keys
+from baker.tradeoff import cached_reference, reference_config, texel_keys
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
 
@@ -101,13 +100,6 @@ def timed_bake(scene: Scene, settings: dict, repeat: int) -> tuple[BakeResult, d
     return result, best
 
 
-#: seed of the reference's ray directions: not the bakes' default 0, so that Embree
-#: bakes and the reference do not share their Hammersley shifts and the reference's
-#: noise is independent of theirs (on delft it moves Embree 256's RMSE from 0.0060
-#: against a seed-0 reference to 0.0062: the shared shifts hardly mattered)
-REFERENCE_SEED = 1
-
-
 def reference_settings(atlas: dict, samples: int, seed: int = 0) -> dict:
     """Settings of an Embree bake at ``samples`` on the scene's atlas."""
     return {**atlas, "method": "embree", "samples": samples, "seed": seed}
@@ -122,32 +114,19 @@ def check_comparable(settings: dict, atlas: dict) -> None:
                          "settings; leave them unchanged")
 
 
-def reference(scene: Scene, atlas: dict, samples: int,
-              like: BakeResult) -> tuple[np.ndarray, np.ndarray, Path]:
-    """Visibility, inside flags and cache file of the reference bake.
-
-    The cached entry is used when it holds the texels of ``like`` (same pages,
-    columns and rows); otherwise the reference is baked and stored.
-    """
-    config = config_from_overrides(reference_settings(atlas, samples, REFERENCE_SEED))
-    path = cache_dir() / (f"reference-{scene.name}-{config.atlas.texels_per_unit:g}-"
-                          f"{samples}-seed{REFERENCE_SEED}.npy")
-    keys = texel_keys(like)
-    if path.is_file():
-        stored = np.load(path)
-        if (stored.dtype.names == ("key", "visibility", "inside")
-                and np.array_equal(stored["key"], keys)):
-            return stored["visibility"], stored["inside"], path
-    print(f"{scene.name}: baking the reference (Embree, {samples} samples) into {path}",
-          flush=True)
-    result = bake(scene, config, cache_dir=cache_dir())
-    if not np.array_equal(texel_keys(result), keys):
-        raise SystemExit(f"{scene.name}: the reference bake has other texels than the bakes")
-    stored = np.empty(len(keys), [("key", "i4", 3), ("visibility", "f8"), ("inside", "?")])
-    stored["key"], stored["visibility"], stored["inside"] = keys, result.visibility, result.inside
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.save(path, stored)
-    return result.visibility, result.inside, path
+def reference(scene: Scene, atlas: dict, samples: int, like: BakeResult):
+    """Visibility and inside flags of the reference bake (the reference of ``baker
+    tradeoff``: Embree at ``samples`` with its seed, cached as it caches it), and
+    whether it came from the cache."""
+    config = reference_config(config_from_overrides(atlas), {"samples": samples})
+    ref = cached_reference(scene, config, cache_dir(),
+                           lambda: bake(scene, config, cache_dir=cache_dir()))
+    if not np.array_equal(ref["keys"], texel_keys(like)):
+        ref = cached_reference(scene, config, cache_dir(),
+                               lambda: bake(scene, config, cache_dir=cache_dir()), refresh=True)
+        if not np.array_equal(ref["keys"], texel_keys(like)):
+            raise SystemExit(f"{scene.name}: the reference bake has other texels than the bakes")
+    return ref["visibility"], ref["inside"], ref["cached"]
 
 
 def capped_squared_distance(mask: np.ndarray, radius: int) -> np.ndarray:
@@ -233,7 +212,7 @@ def format_table(name: str, summary: dict) -> str:
     width = 8 * len(STATS)
     lines = [f"\n{name}: {summary['texels']} texels ({summary['inside']} inside geometry by the "
              f"reference, left out); d = bake - Embree {summary['reference']['samples']} "
-             f"({summary['reference']['file']})",
+             f"({'cached' if summary['reference']['cached'] else 'baked'})",
              f"{'':<{label}} {'':>8}" + "".join(
                  " | " + f"{run} {b['seconds']:.2f} s".center(width) for run, b in bakes.items()),
              f"{'class':<{label}} {'texels':>8}"
@@ -258,12 +237,12 @@ def bench_scene(name: str, overrides: dict, label: str, embree_samples: list[int
     runs.update({f"embree {s}": reference_settings(atlas, s) for s in embree_samples})
     results = {run: timed_bake(scene, settings, repeat) for run, settings in runs.items()}
     first = next(iter(results.values()))[0]
-    ref_visibility, ref_inside, path = reference(scene, atlas, reference_samples, first)
+    ref_visibility, ref_inside, cached = reference(scene, atlas, reference_samples, first)
     classes = common_classes(first)
     if has_delft_classes:
         classes = {"overall": classes.pop("overall"), **delft_classes(first), **classes}
     return {"texels": len(first.texels), "inside": int(ref_inside.sum()),
-            "reference": {"samples": reference_samples, "file": str(path), **atlas},
+            "reference": {"samples": reference_samples, "cached": cached, **atlas},
             "bakes": {run: {"settings": runs[run], "seconds": sum(stages.values()),
                             "stage_seconds": stages,
                             "classes": class_errors(result, ref_visibility, ref_inside, classes)}
