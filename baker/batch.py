@@ -13,17 +13,22 @@ others.
 
 Every job runs :func:`run_job`, which calls :func:`baker.pipeline.bake_file`,
 the library entry the command line uses for one scene: a batch bakes
-exactly what ``baker bake`` bakes.
+exactly what ``baker bake`` bakes.  Its stages' progress comes back to the
+batch as it goes: through a queue from the local pool's processes, as
+Dask events (``Worker.log_event``, ``Client.subscribe_topic``) from a cluster.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import dataclasses
 import hashlib
 import json
 import multiprocessing
 import os
+import threading
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -74,7 +79,10 @@ class PlannedJob:
 @dataclass
 class BatchEvent:
     """Progress of a batch: ``kind`` 'skipped', 'started', 'done' or 'failed' for job
-    ``name``, with ``record`` (its manifest entry) once it ended, and the counts so far."""
+    ``name``, with ``record`` (its manifest entry) once it ended, or 'stage' with
+    ``stage`` (a :class:`baker.pipeline.StageEvent` of the job's bake); and the
+    counts so far.  ``seconds_left`` is the mean time of the jobs ended times the
+    jobs still to end, over the jobs at once (None before one has ended)."""
 
     kind: str
     name: str
@@ -84,6 +92,13 @@ class BatchEvent:
     skipped: int
     running: int
     total: int
+    seconds_left: float | None = None
+    stage: object = None
+
+
+#: least seconds between two 'progress' reports of one bake's stage (starts and ends
+#: always go): a batch's view needs no more, and a cluster's scheduler gets no flood
+STAGE_REPORT_INTERVAL = 1.0
 
 
 def input_files(path: str | Path) -> list[Path]:
@@ -209,23 +224,35 @@ def default_workers(jobs: Sequence[BatchJob]) -> int:
     return max(1, min(cores, fit, len(jobs)))
 
 
-def run_job(job: BatchJob, threads: int | None = None, cache_dir: str | Path | None = None
-            ) -> dict:
+def run_job(job: BatchJob, threads: int | None = None, cache_dir: str | Path | None = None,
+            report: Callable[[dict], None] | None = None) -> dict:
     """Bake one job (:func:`baker.pipeline.bake_file`) and return its manifest entry:
     ``status`` ('done' or 'failed'), ``seconds``, ``peak_memory_mb`` (what the bake
     added at its peak, :mod:`baker.memory`), ``outputs`` (the file names written) or ``error``.
 
     What the user can fix (a bad file, a full disk) is recorded as the message
     ``baker bake`` prints; anything else as its type and message.  Nothing is
-    raised, so one job's failure never stops a batch.
+    raised, so one job's failure never stops a batch.  ``report``, if given,
+    gets the bake's stage events as dicts (the fields of
+    :class:`baker.pipeline.StageEvent`), 'progress' at most every
+    :data:`STAGE_REPORT_INTERVAL` seconds.
     """
     from .pipeline import bake_file
 
     start, before = time.perf_counter(), reset_peak()
     record = {"input": str(job.input), "output": str(job.output)}
+    last = [0.0]
+
+    def progress(event):
+        now = time.perf_counter()
+        if event.kind == "progress" and now - last[0] < STAGE_REPORT_INTERVAL:
+            return
+        last[0] = now
+        report(dataclasses.asdict(event))
+
     try:
         result = bake_file(job.input, job.config, out_dir=job.output, cache_dir=cache_dir,
-                           threads=threads)
+                           threads=threads, progress=None if report is None else progress)
         files = result.report["files"]
         record.update(status="done", outputs=[*files["exr"], files["glb"], files["report"],
                                               *files.get("preview", [])])
@@ -283,11 +310,26 @@ def run_batch(jobs: Sequence[BatchJob], manifest_path: str | Path, workers: int 
     counts = {"done": 0, "failed": 0, "skipped": 0}
     results = {}
     total = len(planned)
+    ended_seconds = []
+    pending = {}
+    # stage events come from another thread (the queue's or Dask's): one event at a time
+    lock = threading.Lock()
 
-    def emit(kind, name, record, running):
-        if progress is not None:
+    def emit(kind, name, record, stage=None):
+        if progress is None:
+            return
+        with lock:
+            left = None
+            if ended_seconds:
+                to_end = total - counts["skipped"] - len(ended_seconds)
+                left = sum(ended_seconds) / len(ended_seconds) * to_end / workers
             progress(BatchEvent(kind, name, record, counts["done"], counts["failed"],
-                                counts["skipped"], running, total))
+                                counts["skipped"], len(pending), total, left, stage))
+
+    def stage_event(name, message):
+        from .pipeline import StageEvent
+
+        emit("stage", name, {}, StageEvent(**message))
 
     def record(entry: PlannedJob, outcome: dict):
         outcome = dict(outcome, inputs=entry.inputs, settings=entry.settings,
@@ -301,22 +343,26 @@ def run_batch(jobs: Sequence[BatchJob], manifest_path: str | Path, workers: int 
             counts["skipped"] += 1
             results[entry.job.name] = dict(manifest["jobs"][entry.job.name], action="skip",
                                            reason=entry.reason)
-            emit("skipped", entry.job.name, results[entry.job.name], 0)
+            emit("skipped", entry.job.name, results[entry.job.name])
     # the largest scenes first: the longest job starts at once instead of last
     to_bake = sorted((p for p in planned if p.action == "bake"),
                      key=lambda p: -sum(_size(f) for f in p.inputs))
     pool = _executor(executor, workers) if to_bake else None
-    pending = {}
     try:
+        if pool is not None and progress is not None:
+            pool.listen(stage_event)
         for entry in to_bake:
-            pending[pool.submit(run_job, entry.job, threads, cache_dir)] = entry
-            emit("started", entry.job.name, {}, len(pending))
+            report = pool.reporter(entry.job.name) if progress is not None else None
+            pending[pool.submit(run_job, entry.job, threads, cache_dir, report)] = entry
+            emit("started", entry.job.name, {})
         for future in pool.as_completed(list(pending)) if pending else ():
-            entry = pending.pop(future)
             outcome = future.result()
-            counts[outcome["status"]] += 1
+            with lock:
+                entry = pending.pop(future)
+                counts[outcome["status"]] += 1
+                ended_seconds.append(outcome["seconds"])
             record(entry, outcome)
-            emit(outcome["status"], entry.job.name, results[entry.job.name], len(pending))
+            emit(outcome["status"], entry.job.name, results[entry.job.name])
     except KeyboardInterrupt:
         for entry in pending.values():
             manifest["jobs"][entry.job.name] = {
@@ -332,12 +378,36 @@ def run_batch(jobs: Sequence[BatchJob], manifest_path: str | Path, workers: int 
             "workers": workers, "threads_per_job": threads, "ok": counts["failed"] == 0}
 
 
+class _QueueReport:
+    """A job's stage events into a queue that the batch's process drains."""
+
+    def __init__(self, queue, name: str):
+        self.queue, self.name = queue, name
+
+    def __call__(self, message: dict) -> None:
+        self.queue.put((self.name, message))
+
+
+class _TopicReport:
+    """A job's stage events as Dask events of ``topic``, from the worker baking it."""
+
+    def __init__(self, topic: str, name: str):
+        self.topic, self.name = topic, name
+
+    def __call__(self, message: dict) -> None:
+        from distributed import get_worker
+
+        get_worker().log_event(self.topic, [self.name, message])
+
+
 class _LocalPool:
     """Worker processes on this machine (spawned: numba's threads do not survive a fork)."""
 
     def __init__(self, workers: int):
-        self.pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        context = multiprocessing.get_context("spawn")
+        self.pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers,
+                                                           mp_context=context)
+        self.context, self.manager, self.queue, self.drain = context, None, None, None
 
     def submit(self, fn, *args):
         return self.pool.submit(fn, *args)
@@ -345,8 +415,27 @@ class _LocalPool:
     def as_completed(self, futures):
         return concurrent.futures.as_completed(futures)
 
+    def listen(self, handler) -> None:
+        """Call ``handler(name, message)`` for the stage events of the reporters."""
+        self.manager = self.context.Manager()
+        self.queue = self.manager.Queue()
+
+        def drain():
+            while (item := self.queue.get()) is not None:
+                handler(*item)
+
+        self.drain = threading.Thread(target=drain, daemon=True)
+        self.drain.start()
+
+    def reporter(self, name: str) -> _QueueReport:
+        return _QueueReport(self.queue, name)
+
     def shutdown(self):
         self.pool.shutdown(wait=True, cancel_futures=True)
+        if self.manager is not None:
+            self.queue.put(None)
+            self.drain.join(timeout=5)
+            self.manager.shutdown()
 
 
 class _DaskPool:
@@ -364,6 +453,9 @@ class _DaskPool:
             raise BakerError(f"--executor {address}: cannot reach the Dask scheduler "
                              f"({exc}); start one or check the address") from None
 
+        self.topic = f"baker-batch-{uuid.uuid4().hex}"
+        self.listening = False
+
     def submit(self, fn, *args):
         return self.client.submit(fn, *args, pure=False)
 
@@ -372,7 +464,17 @@ class _DaskPool:
 
         return as_completed(futures)
 
+    def listen(self, handler) -> None:
+        """Call ``handler(name, message)`` for the stage events of the reporters."""
+        self.client.subscribe_topic(self.topic, lambda event: handler(*event[1]))
+        self.listening = True
+
+    def reporter(self, name: str) -> _TopicReport:
+        return _TopicReport(self.topic, name)
+
     def shutdown(self):
+        if self.listening:
+            self.client.unsubscribe_topic(self.topic)
         self.client.close()
 
 

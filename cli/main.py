@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import shutil
 import signal
 import sys
 from pathlib import Path
@@ -190,6 +191,69 @@ class _Progress:
         elif final:
             self.stream.write(text + "\n")
         self.stream.flush()
+
+
+class _BatchView:
+    """The batch as it goes, on stderr: a line per job as it ends and, on a terminal, one
+    live line of the counts, the time left and each running bake's stage; elsewhere
+    (a CI log) a line per stage ended, without control characters."""
+
+    def __init__(self, stream):
+        self.stream = stream
+        self.live = stream.isatty()
+        self.stages: dict[str, str] = {}  # running job -> its stage now
+        self.status = ""
+
+    def __call__(self, event) -> None:
+        if event.kind == "started":
+            self.stages[event.name] = "waiting"
+        elif event.kind == "stage":
+            if event.name not in self.stages:
+                return  # a late event of a job that has ended
+            stage = event.stage
+            step = f"[{stage.index}/{stage.count}] {stage.stage}"
+            if stage.kind == "end" and not self.live:
+                self._print(f"  {event.name}: {step:<20} {stage.seconds:8.2f} s")
+            share = (f" {100 * stage.done // stage.total}%"
+                     if stage.kind == "progress" and stage.total else "")
+            self.stages[event.name] = step + share
+        else:
+            self.stages.pop(event.name, None)
+            what = {"skipped": f"skipped ({event.record.get('reason', '')})",
+                    "done": f"baked in {event.record.get('seconds', 0):.1f} s",
+                    "failed": f"failed: {event.record.get('error', '')}"}[event.kind]
+            ended = event.done + event.failed + event.skipped
+            self._print(f"[{ended}/{event.total}] {event.name}: {what}")
+        left = "" if event.seconds_left is None else f", ~{_duration(event.seconds_left)} left"
+        self.status = (f"[{event.done + event.failed + event.skipped}/{event.total}: "
+                       f"{event.done} done, {event.failed} failed, {event.skipped} skipped, "
+                       f"{len(self.stages)} running{left}] "
+                       + "  ".join(f"{n}: {s}" for n, s in self.stages.items()))
+        self._redraw()
+
+    def close(self) -> None:
+        if self.live and self.status:
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+
+    def _print(self, line: str) -> None:
+        self.stream.write(("\r\033[K" if self.live else "") + line + "\n")
+        self.stream.flush()
+
+    def _redraw(self) -> None:
+        if self.live:
+            width = shutil.get_terminal_size().columns - 1
+            self.stream.write("\r\033[K" + self.status[:width])
+            self.stream.flush()
+
+
+def _duration(seconds: float) -> str:
+    """'45 s', '3 min', '2.5 h'."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
 
 
 def _cache_dir(args) -> Path | None:
@@ -374,19 +438,13 @@ def _batch(args) -> int:
         _print_plan(plan(batch.jobs, read_manifest(batch.manifest), args.force))
         return 0
 
-    def progress(event):
-        if args.quiet or event.kind == "started":
-            return
-        counts = (f"[{event.done + event.failed + event.skipped}/{event.total}: "
-                  f"{event.done} done, {event.skipped} skipped, {event.failed} failed, "
-                  f"{event.running} to go]")
-        what = {"skipped": f"skipped ({event.record.get('reason', '')})",
-                "done": f"baked in {event.record.get('seconds', 0):.1f} s",
-                "failed": f"failed: {event.record.get('error', '')}"}[event.kind]
-        print(f"{counts} {event.name}: {what}", file=sys.stderr, flush=True)
-
-    summary = run_batch(batch.jobs, batch.manifest, workers=args.jobs, force=args.force,
-                        executor=args.executor, cache_dir=_cache_dir(args), progress=progress)
+    view = None if args.quiet else _BatchView(sys.stderr)
+    try:
+        summary = run_batch(batch.jobs, batch.manifest, workers=args.jobs, force=args.force,
+                            executor=args.executor, cache_dir=_cache_dir(args), progress=view)
+    finally:
+        if view is not None:
+            view.close()
     counts = summary["counts"]
     print(f"batch: {counts['done']} baked, {counts['skipped']} skipped, {counts['failed']} "
           f"failed in {summary['seconds']:.1f} s ({summary['workers']} at once); manifest "

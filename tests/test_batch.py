@@ -92,6 +92,12 @@ def test_a_batch_bakes_the_good_jobs_and_records_the_broken_one(tmp_path, scenes
     report = json.loads((tmp_path / "out" / "TestScene" / "TestScene.bake.json").read_text())
     assert report["method"] == "embree" and report["settings"]["rays"]["samples"] == 16
     assert re.search(r"failed +broken: .*broken\.glb", proc.stdout)
+    # not a terminal: a line per stage ended of each running bake, no control characters
+    assert "\r" not in proc.stderr and "\033" not in proc.stderr
+    for name, stage in (("house-4-2", "5/9] search"), ("house1-1", "5/9] search"),
+                        ("TestScene", "4/7] rays")):  # the draft preset bakes with Embree
+        assert re.search(rf"^  {name}: \[{stage} +\d+\.\d\d s$", proc.stderr, re.M)
+    assert re.search(r"^\[\d/4\] broken: failed: .*broken\.glb", proc.stderr, re.M)
 
     # the same batch again: the failed job is retried, everything else skipped
     (scenes / "broken.glb").unlink()
@@ -210,12 +216,23 @@ def test_a_dask_cluster_bakes_what_the_local_pool_bakes(tmp_path, scenes):
     def jobs(folder):
         return [BatchJob(n, scenes / files[n], tmp_path / folder / n, config) for n in names]
 
-    local = run_batch(jobs("local"), tmp_path / "local" / "manifest.json", workers=2)
+    seen = {"local": [], "dask": []}
+    local = run_batch(jobs("local"), tmp_path / "local" / "manifest.json", workers=2,
+                      progress=seen["local"].append)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         remote = run_batch(jobs("dask"), tmp_path / "dask" / "manifest.json",
-                           executor=cluster.scheduler_address.replace("tcp://", "dask://"))
+                           executor=cluster.scheduler_address.replace("tcp://", "dask://"),
+                           progress=seen["dask"].append)
     assert local["ok"] and remote["ok"] and remote["counts"]["done"] == 3
+    # the bakes' stages come back from the worker processes and from the cluster's workers
+    for where, events in seen.items():
+        stages = {(e.name, e.stage.stage) for e in events
+                  if e.kind == "stage" and e.stage.kind == "end"}
+        assert {name for name, _ in stages} == set(names), where
+        if where == "local":  # drained before run_batch returns: every stage of every job
+            assert len(stages) == 9 * len(names)
+        assert [e.kind for e in events].count("done") == 3
     for name in names:
         ours = sorted(p.name for p in (tmp_path / "local" / name).iterdir()
                       if p.suffix in (".exr", ".glb"))
