@@ -96,16 +96,16 @@ def choose(measure: Callable[[Candidate], None], target_rmse: float
 
 
 def pick(measured: list[Candidate], target_rmse: float) -> tuple[Candidate, str]:
-    """The cheapest candidate whose 95% RMSE interval lies at or below ``target_rmse``,
+    """The cheapest candidate whose 99% RMSE interval lies at or below ``target_rmse``,
     or, when none does, the one with the lowest estimated RMSE; and why, in words."""
     meeting = [c for c in measured if c.estimate.rmse_high <= target_rmse]
     if meeting:
         chosen = min(meeting, key=lambda c: c.predicted_seconds)
         return chosen, (f"the cheapest of {len(meeting)} candidate(s) of {len(measured)} "
-                        f"weighed whose estimated RMSE (95% up to "
+                        f"weighed whose estimated RMSE (99% up to "
                         f"{chosen.estimate.rmse_high:.4f}) meets the target {target_rmse:g}; "
                         f"predicted {chosen.predicted_seconds:.2f} s")
     chosen = min(measured, key=lambda c: c.estimate.rmse)
     return chosen, (f"no candidate's estimated RMSE meets the target {target_rmse:g}; the "
                     f"most accurate of {len(measured)} weighed, {chosen.estimate.rmse:.4f} "
-                    f"(95% up to {chosen.estimate.rmse_high:.4f}), was chosen")
+                    f"(99% up to {chosen.estimate.rmse_high:.4f}), was chosen")

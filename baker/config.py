@@ -154,7 +154,7 @@ class QualityOptions(_Checked):
 
     target_rmse: float = field(default=0.02, metadata=_number(
         0.0, 1.0, lo_open=True, doc="largest RMSE against rays that auto may choose settings "
-        "for, by the upper end of the estimate's 95% interval"))
+        "for, by the upper end of the estimate's 99% interval"))
 
 
 @dataclass(frozen=True)

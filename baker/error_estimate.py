@@ -12,7 +12,11 @@ visibility rays would give, over all texels:
   reference's own noise, whose expectation ``(a - b)^2 / 4`` is subtracted:
   ``MSE = mean((v - r)^2 - (a - b)^2 / 4)``, an unbiased estimate;
 * the RMSE is its square root (0 when noise makes the estimate negative),
-  with a 95% interval from a bootstrap over the sampled texels;
+  with a 99% interval from a bootstrap over the sampled texels (a 95%
+  one is too narrow for errors this skewed: a few texels far off carry much
+  of the squared error, and a sample that misses them reads low; over 300
+  samples of delft's and the village's bakes, 95% percentile intervals held
+  the true RMSE 93% of the time, 99% ones 99% and 98%);
 * the mean |d| is ``mean(|v - r|)``, which the reference's noise can only
   raise: an upper estimate, reported with its bootstrap interval.
 
@@ -29,6 +33,8 @@ from .raysky import ray_sky_visibility
 
 #: bootstrap resamples of the interval
 BOOTSTRAP = 1000
+#: level of the intervals
+CONFIDENCE = 0.99
 #: texels each mesh gets at least (fewer where it has fewer)
 MIN_PER_MESH = 20
 
@@ -42,9 +48,9 @@ class ErrorEstimate:
     texels : int
         Texels traced (inside ones excluded).
     rmse, rmse_low, rmse_high : float
-        Estimated RMSE and its 95% interval.
+        Estimated RMSE and its :data:`CONFIDENCE` interval.
     mean_abs, mean_abs_low, mean_abs_high : float
-        Mean |d| (an upper estimate) and its 95% interval.
+        Mean |d| (an upper estimate) and its :data:`CONFIDENCE` interval.
     """
 
     texels: int
@@ -87,8 +93,9 @@ def estimate_error(visibility: np.ndarray, first: np.ndarray, second: np.ndarray
     mse = (d * d - noise)[resample].mean(axis=1)
     rmse = np.sqrt(np.maximum(mse, 0.0))
     mean_abs = np.abs(d)[resample].mean(axis=1)
-    low, high = np.percentile(rmse, [2.5, 97.5])
-    abs_low, abs_high = np.percentile(mean_abs, [2.5, 97.5])
+    tails = [50 * (1 - CONFIDENCE), 50 * (1 + CONFIDENCE)]
+    low, high = np.percentile(rmse, tails)
+    abs_low, abs_high = np.percentile(mean_abs, tails)
     return ErrorEstimate(
         texels=n, rmse=float(np.sqrt(max(float(np.mean(d * d - noise)), 0.0))),
         rmse_low=float(low), rmse_high=float(high), mean_abs=float(np.abs(d).mean()),

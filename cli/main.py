@@ -317,7 +317,7 @@ def _bake(args) -> int:
         if error and error["texels"]:
             print(f"estimated error against rays ({error['texels']} texels, "
                   f"{report['error_estimate']['samples']} rays each): RMSE {error['rmse']:.4f} "
-                  f"(95%: {error['rmse_low']:.4f} to {error['rmse_high']:.4f}), mean |d| at "
+                  f"(99%: {error['rmse_low']:.4f} to {error['rmse_high']:.4f}), mean |d| at "
                   f"most {error['mean_abs']:.4f}")
         for name in [*report["files"]["exr"], report["files"]["glb"],
                      *report["files"].get("preview", []), report["files"]["report"]]:
