@@ -26,6 +26,8 @@ import hashlib
 import json
 import multiprocessing
 import os
+import signal
+import sys
 import threading
 import time
 import uuid
@@ -385,7 +387,10 @@ class _QueueReport:
         self.queue, self.name = queue, name
 
     def __call__(self, message: dict) -> None:
-        self.queue.put((self.name, message))
+        try:
+            self.queue.put((self.name, message))
+        except (OSError, EOFError):
+            pass  # the batch is gone (Ctrl-C stops its queue too): the bake goes on
 
 
 class _TopicReport:
@@ -400,13 +405,19 @@ class _TopicReport:
         get_worker().log_event(self.topic, [self.name, message])
 
 
+def _exit_on_interrupt() -> None:
+    """In a worker process: Ctrl-C (which reaches every process of the group) ends it
+    quietly, not with a traceback of where it waited; the batch records the rest."""
+    signal.signal(signal.SIGINT, lambda signum, frame: sys.exit(130))
+
+
 class _LocalPool:
     """Worker processes on this machine (spawned: numba's threads do not survive a fork)."""
 
     def __init__(self, workers: int):
         context = multiprocessing.get_context("spawn")
-        self.pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers,
-                                                           mp_context=context)
+        self.pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=workers, mp_context=context, initializer=_exit_on_interrupt)
         self.context, self.manager, self.queue, self.drain = context, None, None, None
 
     def submit(self, fn, *args):
@@ -421,8 +432,11 @@ class _LocalPool:
         self.queue = self.manager.Queue()
 
         def drain():
-            while (item := self.queue.get()) is not None:
-                handler(*item)
+            try:
+                while (item := self.queue.get()) is not None:
+                    handler(*item)
+            except (OSError, EOFError):
+                pass  # the queue's process died with a Ctrl-C
 
         self.drain = threading.Thread(target=drain, daemon=True)
         self.drain.start()
@@ -433,7 +447,10 @@ class _LocalPool:
     def shutdown(self):
         self.pool.shutdown(wait=True, cancel_futures=True)
         if self.manager is not None:
-            self.queue.put(None)
+            try:
+                self.queue.put(None)
+            except (OSError, EOFError):
+                pass
             self.drain.join(timeout=5)
             self.manager.shutdown()
 

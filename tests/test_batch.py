@@ -6,12 +6,14 @@ import json
 import os
 import re
 import shutil
+import signal
+import subprocess
 import time
 from pathlib import Path
 
 import pytest
 from conftest import DATA
-from test_cli import run
+from test_cli import BAKER, run
 
 from baker.batch import BatchJob, check_distinct, input_files, plan, read_manifest
 from baker.config import config_from_overrides
@@ -254,3 +256,31 @@ def test_a_broken_preset_is_reported_once_where_it_is_written(tmp_path, scenes):
     assert proc.stderr.strip().splitlines() == [
         f"baker: error: {path}:2:26: preset 'fine': rays.samples = 'abc' is invalid; "
         "expected an integer >= 1 and <= 65536"]
+
+
+def test_ctrl_c_stops_the_batch_quietly_and_the_manifest_says_what_finished(tmp_path, scenes):
+    """Ctrl-C reaches every process of the group: the batch exits 130 at once, with
+    one line and no traceback from its worker processes, busy or idle."""
+    path = _write(tmp_path, "jobs:\n"
+                  f"  - {{input: {DATA / 'delft.glb'}, output: 'out/{{stem}}/'}}\n"
+                  "  - {input: scenes/house1-1.glb, output: 'out/{stem}/'}\n")
+    env = dict(os.environ, BAKER_CACHE_DIR=str(tmp_path / "cache"))
+    proc = subprocess.Popen([str(BAKER), "batch", str(path), "--jobs", "2"], cwd=tmp_path,
+                            env=env, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    lines = []
+    for line in proc.stderr:  # until the small house has ended and delft is mid-bake
+        lines.append(line)
+        text = "".join(lines)
+        if "house1-1: baked" in text and "delft: [2/9] rasterise" in text:
+            break
+    assert "house1-1: baked" in "".join(lines), lines
+    sent = time.perf_counter()
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
+    rest = proc.stderr.read()
+    proc.wait(timeout=60)
+    assert proc.returncode == 130 and time.perf_counter() - sent < 10
+    assert "Traceback" not in rest and rest.strip().splitlines()[-1].startswith(
+        "baker: interrupted")
+    jobs = read_manifest(tmp_path / "out" / "manifest.json")["jobs"]
+    assert jobs["house1-1"]["status"] == "done" and jobs["delft"]["status"] == "interrupted"
+    assert not (tmp_path / "out" / "delft" / "delft.glb").exists()
