@@ -177,7 +177,10 @@ def stitch(columns, samples: SeamSamples,
     touched : (T,) int64
         The texels the seam samples read, sorted; no other texel changes.
     stitched : (T, C) float64
-        Their new values.
+        Their new values, within each channel's range of baked values over the
+        touched texels: the least-squares solve overshoots where a seam's two
+        sides differ much (to -0.16 on a house of the village), and a value
+        outside what was baked (a visibility below 0) is no better match.
     """
     if len(samples) == 0:
         return np.zeros(0, np.int64), np.zeros((0, len(columns)))
@@ -210,4 +213,4 @@ def stitch(columns, samples: SeamSamples,
         rr_next = (r * r).sum(axis=0)
         p = r + rr_next / np.maximum(rr, 1e-300) * p
         rr = rr_next
-    return touched, x
+    return touched, np.clip(x, start.min(axis=0), start.max(axis=0))

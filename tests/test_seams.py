@@ -71,3 +71,14 @@ def test_stitch_closes_a_two_texel_seam_exactly_enough():
     gap = 0.6 * HOLD_WEIGHT / (2 + HOLD_WEIGHT)
     assert touched.tolist() == [0, 1]
     np.testing.assert_allclose(out[:, 0], [0.5 - gap / 2, 0.5 + gap / 2], atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["village/house-4-2.glb", "TestScene.gltf"])
+def test_stitched_values_stay_within_what_was_baked(name):
+    """The least-squares solve overshot where a seam's sides differ much: unclipped,
+    house-4-2 had a baked texel at -0.156 and TestScene one at -0.037."""
+    result = bake(load_scene(DATA / name))
+    baked = result.pages[..., 3] > 0
+    assert result.page_visibility[baked].min() >= 0.0
+    assert result.page_visibility[baked].max() <= 1.0
+    assert result.pages[..., :3][baked].min() >= 0.0
