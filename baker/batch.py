@@ -69,7 +69,8 @@ class BatchJob:
 
 @dataclass
 class PlannedJob:
-    """A job and what the plan does with it: ``action`` 'bake' or 'skip', and why."""
+    """A job and what the plan does with it: ``action`` 'bake', 'skip' or 'refuse' (its
+    output cannot be written: :func:`output_problem`), and why."""
 
     job: BatchJob
     action: str
@@ -168,9 +169,28 @@ def write_manifest(path: str | Path, manifest: dict) -> None:
     write_bytes_atomic(path, (json.dumps(manifest, indent=2) + "\n").encode())
 
 
+def output_problem(job: BatchJob) -> str | None:
+    """Why the job's bake would be refused before any work, as ``baker bake`` refuses
+    it (an output folder that cannot be made or written, a file baker did not write
+    under an output's name, an output that is the scene itself); None if it would not."""
+    from .export import output_patterns
+    from .pipeline import check_output_folder, refuse_own_input
+    from .publish import refuse_foreign_outputs
+
+    stem = job.input.stem
+    try:
+        check_output_folder(job.output)
+        refuse_own_input(job.input, job.output / f"{stem}.glb")
+        refuse_foreign_outputs(job.output, stem, output_patterns(stem))
+    except BakerError as exc:
+        return str(exc)
+    return None
+
+
 def plan(jobs: Sequence[BatchJob], manifest: dict, force: bool = False) -> list[PlannedJob]:
     """What to do with each job: bake it, or skip it because its inputs, settings and
-    outputs are as its last successful bake left them (``force`` bakes every job)."""
+    outputs are as its last successful bake left them (``force`` bakes every job), or
+    refuse it because its output cannot be written (:func:`output_problem`)."""
     planned = []
     for job in jobs:
         inputs, settings = input_digests(job.input), settings_digest(job.config)
@@ -191,6 +211,9 @@ def plan(jobs: Sequence[BatchJob], manifest: dict, force: bool = False) -> list[
             action, reason = "bake", "outputs missing"
         else:
             action, reason = "skip", f"unchanged since {before.get('finished', 'its last bake')}"
+        problem = output_problem(job) if action == "bake" else None
+        if problem:
+            action, reason = "refuse", problem
         planned.append(PlannedJob(job, action, reason, inputs, settings))
     return planned
 
@@ -202,7 +225,7 @@ def check_distinct(jobs: Sequence[BatchJob]) -> list[str]:
     for job in jobs:
         if job.name in names:
             problems.append(f"jobs '{names[job.name]}' and '{job.name}': the same name twice "
-                            "(two scenes of one stem?); give one of the jobs a name: of its own")
+                            "(two scenes of one stem?); give one of the jobs its own 'name:'")
         names.setdefault(job.name, job.name)
         key = (str(Path(os.path.abspath(job.output))), job.input.stem)
         if key in results:
@@ -346,6 +369,12 @@ def run_batch(jobs: Sequence[BatchJob], manifest_path: str | Path, workers: int 
             results[entry.job.name] = dict(manifest["jobs"][entry.job.name], action="skip",
                                            reason=entry.reason)
             emit("skipped", entry.job.name, results[entry.job.name])
+        elif entry.action == "refuse":  # failed before any work, as `baker bake` fails it
+            counts["failed"] += 1
+            record(entry, {"status": "failed", "input": str(entry.job.input),
+                           "output": str(entry.job.output), "error": entry.reason,
+                           "seconds": 0.0})
+            emit("failed", entry.job.name, results[entry.job.name])
     # the largest scenes first: the longest job starts at once instead of last
     to_bake = sorted((p for p in planned if p.action == "bake"),
                      key=lambda p: -sum(_size(f) for f in p.inputs))

@@ -6,6 +6,11 @@ else escaping the library is a bug and keeps its traceback.
 """
 
 
+#: the end of a message refusing an output folder: how to name another, on the command
+#: line and in a batch file
+ANOTHER_FOLDER = "with -o (in a batch file, the job's output:)"
+
+
 class BakerError(Exception):
     """A problem with the user's input or environment, with a one-line message."""
 

@@ -36,7 +36,7 @@ import numpy as np
 
 from . import stages
 from .config import BakeConfig, SceneOptions, config_from_dict
-from .errors import BakeCancelled, BakerError
+from .errors import ANOTHER_FOLDER, BakeCancelled, BakerError
 from .export import output_patterns, publication_patterns, write_outputs, write_report
 from .heightbuffer import HeightBuffer
 from .material_occlusion import has_occlusion_textures
@@ -272,7 +272,7 @@ def refuse_own_input(path: str | Path | None, output: Path) -> None:
     its own folder would replace the input it is read from)."""
     if path is not None and output.exists() and os.path.samefile(path, output):
         raise BakerError(f"{output}: the output would replace the scene being baked; "
-                         "bake into another folder with -o")
+                         f"bake into another folder {ANOTHER_FOLDER}")
 
 
 def read_scene(path: str | Path | None, config: BakeConfig) -> Scene:
@@ -298,16 +298,16 @@ def check_output_folder(out_dir: str | Path) -> None:
                          "current folder)")
     if out.is_symlink() and not out.exists():
         raise BakerError(f"{out}: a link to {os.readlink(out)}, which does not exist; create "
-                         "that folder or choose another with -o")
+                         f"that folder or choose another {ANOTHER_FOLDER}")
     existing = next(p for p in (out, *out.absolute().parents) if p.exists())
     if not existing.is_dir():
         raise BakerError(f"{out}: cannot create the output folder ({existing} is a file); "
-                         "choose another with -o")
+                         f"choose another {ANOTHER_FOLDER}")
     try:  # a real probe: permission bits say nothing to root or on a read-only mount
         tempfile.TemporaryDirectory(dir=existing, prefix=".baker-probe-").cleanup()
     except OSError:
         raise BakerError(f"{out}: the output folder is not writable; choose another "
-                         "with -o") from None
+                         f"{ANOTHER_FOLDER}") from None
 
 
 def _as_config(config) -> BakeConfig:

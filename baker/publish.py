@@ -49,7 +49,7 @@ import uuid
 from pathlib import Path
 from typing import Callable
 
-from .errors import BakerError
+from .errors import ANOTHER_FOLDER, BakerError
 
 try:
     import fcntl
@@ -301,8 +301,8 @@ def _refuse_foreign(out_dir, key: str, kind: str, patterns: list[str], locked: b
                                                        path.name) else (
             "; a result copied without its .baker folder is no longer known as baker's")
         raise BakerError(f"{path}: {what} baker did not write has the name of an output; "
-                         "bake into another folder with -o (baker never replaces files "
-                         f"it did not write{copied})")
+                         f"bake into another folder {ANOTHER_FOLDER}; baker never replaces "
+                         f"files it did not write{copied}")
 
 
 def _check_store(out: Path, key: str, kind: str) -> None:
@@ -313,11 +313,12 @@ def _check_store(out: Path, key: str, kind: str) -> None:
     for path in (out / STORE, store.parent, store):
         if path.is_symlink() or (os.path.lexists(path) and not path.is_dir()):
             raise BakerError(f"{path}: baker's store is a link or a file, not the folder "
-                             "baker made; remove it, or bake into another folder with -o")
+                             f"baker made; remove it, or bake into another folder "
+                             f"{ANOTHER_FOLDER}")
     for path in (store / OWNED, store / COMMIT_LOCK):
         if path.is_symlink() or (os.path.lexists(path) and not path.is_file()):
             raise BakerError(f"{path}: baker's record is a link or not a file; remove it, "
-                             "or bake into another folder with -o")
+                             f"or bake into another folder {ANOTHER_FOLDER}")
 
 
 def _owned(path: Path, key: str, kind: str, owned: dict) -> bool:

@@ -268,7 +268,8 @@ class _Reader:
             return found
         scene = Path(pattern)
         if not scene.is_file():
-            self.problem(node, f"{what}: input '{value}': no such file in {self.folder}")
+            where = "" if os.path.isabs(value) else f" in {self.folder}"
+            self.problem(node, f"{what}: input '{value}': no such file{where}")
             return []
         return [scene]
 

@@ -7,7 +7,7 @@
                   [--azimuth DEG] [--elevation DEG] [--config FILE] [--set ...]
     baker tradeoff [SCENE] -o OUT [--config FILE] [--set ...] [--grid GRID.yaml]
                    [--reference-config FILE] [--reference-set KEY=VALUE ...]
-    baker batch BATCH.yaml [--jobs N] [--force] [--dry-run] [--executor dask://HOST:PORT]
+    baker batch BATCH.yaml [--jobs N] [--force] [--dry-run] [--executor dask://HOST:PORT] [-q]
     baker validate BATCH.yaml
 
 User mistakes print one line, ``baker: error: ...`` (a batch file one per
@@ -201,12 +201,12 @@ class _BatchView:
     def __init__(self, stream):
         self.stream = stream
         self.live = stream.isatty()
-        self.stages: dict[str, str] = {}  # running job -> its stage now
+        self.stages: dict[str, str] = {}  # job not ended -> its stage now ('' queued)
         self.status = ""
 
     def __call__(self, event) -> None:
-        if event.kind == "started":
-            self.stages[event.name] = "waiting"
+        if event.kind == "started":  # handed to the pool: queued until its first stage
+            self.stages[event.name] = ""
         elif event.kind == "stage":
             if event.name not in self.stages:
                 return  # a late event of a job that has ended
@@ -225,10 +225,12 @@ class _BatchView:
             ended = event.done + event.failed + event.skipped
             self._print(f"[{ended}/{event.total}] {event.name}: {what}")
         left = "" if event.seconds_left is None else f", ~{_duration(event.seconds_left)} left"
+        running = {n: s for n, s in self.stages.items() if s}
+        queued = len(self.stages) - len(running)
         self.status = (f"[{event.done + event.failed + event.skipped}/{event.total}: "
                        f"{event.done} done, {event.failed} failed, {event.skipped} skipped, "
-                       f"{len(self.stages)} running{left}] "
-                       + "  ".join(f"{n}: {s}" for n, s in self.stages.items()))
+                       f"{len(running)} running, {queued} queued{left}] "
+                       + "  ".join(f"{n}: {s}" for n, s in running.items()))
         self._redraw()
 
     def close(self) -> None:
@@ -413,15 +415,21 @@ def _validate(args) -> int:
     batch = read_batch(args.batch_file)
     planned = plan(batch.jobs, read_manifest(batch.manifest))
     print(f"{args.batch_file}: valid, {len(batch.jobs)} job(s); manifest {batch.manifest}")
-    _print_plan(planned)
-    return 0
+    return _print_plan(planned)
 
 
-def _print_plan(planned) -> None:
+def _print_plan(planned) -> int:
+    """Print the plan; the exit code: EXIT_FAILED_JOBS when a job would be refused."""
     width = max(len(p.job.name) for p in planned)
     for entry in planned:
-        print(f"  {entry.action:<4} {entry.job.name:<{width}}  {entry.job.input} -> "
+        print(f"  {entry.action:<6} {entry.job.name:<{width}}  {entry.job.input} -> "
               f"{entry.job.output}  ({entry.reason})")
+    refused = sum(p.action == "refuse" for p in planned)
+    if refused:
+        print(f"baker: {refused} job(s) would fail before baking (see 'refuse' above)",
+              file=sys.stderr)
+        return EXIT_FAILED_JOBS
+    return 0
 
 
 def _batch(args) -> int:
@@ -435,8 +443,7 @@ def _batch(args) -> int:
         raise ConfigError(f"--executor {args.executor}: expected 'local' or dask://HOST:PORT")
     batch = read_batch(args.batch_file)
     if args.dry_run:
-        _print_plan(plan(batch.jobs, read_manifest(batch.manifest), args.force))
-        return 0
+        return _print_plan(plan(batch.jobs, read_manifest(batch.manifest), args.force))
 
     view = None if args.quiet else _BatchView(sys.stderr)
     try:

@@ -284,3 +284,30 @@ def test_ctrl_c_stops_the_batch_quietly_and_the_manifest_says_what_finished(tmp_
     jobs = read_manifest(tmp_path / "out" / "manifest.json")["jobs"]
     assert jobs["house1-1"]["status"] == "done" and jobs["delft"]["status"] == "interrupted"
     assert not (tmp_path / "out" / "delft" / "delft.glb").exists()
+
+
+def test_jobs_whose_output_cannot_be_written_are_refused_in_the_plan(tmp_path, scenes):
+    """What `baker bake` refuses before any work, `baker validate` reports and the batch
+    records as failed without baking: an output folder under a file, and a scene baked
+    into its own folder (its output would replace it)."""
+    (tmp_path / "taken").write_text("a file")
+    path = _write(tmp_path, FAST + "jobs:\n"
+                  "  - {input: scenes/house1-1.glb, output: taken/out/}\n"
+                  "  - {input: scenes/house-4-2.glb, output: scenes/}\n"
+                  "  - {input: scenes/TestScene.gltf, output: 'out/{stem}/'}\n")
+    proc = run("validate", path, cwd=tmp_path)
+    assert proc.returncode == 3, proc.stderr
+    lines = {line.split()[1]: line for line in proc.stdout.splitlines()[1:]}
+    assert lines["house1-1"].split()[0] == "refuse" and "is a file" in lines["house1-1"]
+    assert lines["house-4-2"].split()[0] == "refuse" and "replace the scene" in lines["house-4-2"]
+    assert lines["TestScene"].split()[0] == "bake"
+    assert "2 job(s) would fail" in proc.stderr
+    before = (scenes / "house-4-2.glb").read_bytes()
+    proc = run("batch", path, cwd=tmp_path)
+    assert proc.returncode == 3
+    jobs = read_manifest(tmp_path / "manifest.json")["jobs"]  # the outputs' common folder
+    assert jobs["TestScene"]["status"] == "done"
+    for name in ("house1-1", "house-4-2"):
+        assert jobs[name]["status"] == "failed" and "the job's output:" in jobs[name]["error"]
+    assert (scenes / "house-4-2.glb").read_bytes() == before
+    assert (tmp_path / "taken").read_text() == "a file"

@@ -14,6 +14,7 @@ from conftest import DATA, page_file
 from gltf_files import GltfBuilder
 
 import baker
+from baker.errors import ANOTHER_FOLDER
 
 BAKER = Path(sys.executable).with_name("baker")
 
@@ -262,7 +263,7 @@ def test_output_folder_that_is_a_dangling_link(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip() == (f"baker: error: {tmp_path / 'gone'}: a link to nowhere/x, "
                                    "which does not exist; create that folder or choose "
-                                   "another with -o")
+                                   f"another {ANOTHER_FOLDER}")
     assert (tmp_path / "gone").is_symlink() and not (tmp_path / "nowhere").exists()
 
 
@@ -271,7 +272,7 @@ def test_output_folder_that_is_not_writable(tmp_path):
     proc = run("bake", "-o", "/proc/baker-out", cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stderr.strip() == ("baker: error: /proc/baker-out: the output folder is not "
-                                   "writable; choose another with -o")
+                                   f"writable; choose another {ANOTHER_FOLDER}")
 
 
 def test_meshes_without_faces_are_skipped_and_reported(tmp_path):
@@ -354,8 +355,8 @@ def test_outputs_never_replace_files_baker_did_not_write(tmp_path, command, bloc
     copied = ("; a result copied without its .baker folder is no longer known as baker's"
               if "0123456789ab" in blocker else "")
     assert lines == [f"baker: error: {folder / blocker}: a file baker did not write has the name "
-                     "of an output; bake into another folder with -o (baker never replaces "
-                     f"files it did not write{copied})"]
+                     f"of an output; bake into another folder {ANOTHER_FOLDER}; baker never "
+                     f"replaces files it did not write{copied}"]
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before  # nothing touched
     assert not (folder / blocker).is_symlink()
 
@@ -381,7 +382,8 @@ def test_a_baked_scene_rebaked_into_its_own_folder_is_refused(tmp_path):
     proc = run("bake", out / "city.glb", "-o", out, cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stderr.strip() == (f"baker: error: {out / 'city.glb'}: the output would replace "
-                                   "the scene being baked; bake into another folder with -o")
+                                   f"the scene being baked; bake into another folder "
+                                   f"{ANOTHER_FOLDER}")
     assert (out / "city.glb").read_bytes() == before
 
 
