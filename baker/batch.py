@@ -84,7 +84,7 @@ class BatchEvent:
     """Progress of a batch: ``kind`` 'skipped', 'started', 'done' or 'failed' for job
     ``name``, with ``record`` (its manifest entry) once it ended, or 'stage' with
     ``stage`` (a :class:`baker.pipeline.StageEvent` of the job's bake); and the
-    counts so far.  ``seconds_left`` is the mean time of the jobs ended times the
+    counts so far.  ``seconds_left`` is the mean time of the jobs baked times the
     jobs still to end, over the jobs at once (None before one has ended)."""
 
     kind: str
@@ -345,9 +345,8 @@ def run_batch(jobs: Sequence[BatchJob], manifest_path: str | Path, workers: int 
             return
         with lock:
             left = None
-            if ended_seconds:
-                to_end = total - counts["skipped"] - len(ended_seconds)
-                left = sum(ended_seconds) / len(ended_seconds) * to_end / workers
+            if ended_seconds:  # every job is handed to the pool at once: pending = to end
+                left = sum(ended_seconds) / len(ended_seconds) * len(pending) / workers
             progress(BatchEvent(kind, name, record, counts["done"], counts["failed"],
                                 counts["skipped"], len(pending), total, left, stage))
 
