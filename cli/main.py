@@ -70,7 +70,8 @@ def _parser() -> argparse.ArgumentParser:
     bake.add_argument("--preview", action="store_true",
                       help="also write <stem>.preview.png and <stem>.atlas.png (output.preview)")
     preview = sub.add_parser("preview", help="picture a baked GLB lit by its lightmap (a "
-                                             "scene without one is baked first, in memory)")
+                                             "scene without one is baked first, into a "
+                                             "temporary folder)")
     preview.add_argument("scene", nargs="?", help="a GLB baker wrote, or a scene to bake "
                                                   "(default: built-in demo)")
     preview.add_argument("-o", "--out", required=True, help="the picture (.png)")
@@ -313,8 +314,10 @@ def _bake(args) -> int:
         print(f"baked {report['texels']['baked']} texels on {report['atlas']['pages']} page(s) "
               f"({report['texels']['covered']} covered); visibility mean {vis['mean']:.3f}, "
               f"min {vis['min']:.3f}, max {vis['max']:.3f}")
-        if "auto" in report:
-            print(f"method auto chose {report['auto']['chosen']}: {report['auto']['reason']}")
+        if "auto" in report:  # a target it missed is a note already, with its reason
+            missed = any(n.startswith("method auto:") for n in report.get("notes", []))
+            print(f"method auto chose {report['auto']['chosen']}"
+                  + ("" if missed else f": {report['auto']['reason']}"))
         error = report["error_estimate"].get("overall")
         if error and error["texels"]:
             print(f"estimated error against rays ({error['texels']} texels, "
@@ -494,7 +497,7 @@ def _preview(args) -> int:
             if "has no lightmap" not in str(exc):
                 raise
             lightmapped = None
-        if lightmapped is None:  # a scene, not a baked GLB: bake it first, in memory
+        if lightmapped is None:  # a scene, not a baked GLB: bake it first, in the scratch folder
             glb = _bake_for_preview(args, Path(scratch))
             lightmapped = read_lightmapped(glb)
         camera = framing_camera(*lightmapped.bounds, int(size[1]), int(size[2]),
