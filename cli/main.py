@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from baker.config import BakeConfig, QualityOptions, apply_overrides, config_from_dict
+from baker.config import (BakeConfig, HorizonOptions, QualityOptions, RaysOptions,
+                          apply_overrides, config_from_dict)
 from baker.errors import BakerError, ConfigError
 
 from .yaml_input import parse_yaml, read_yaml_file
@@ -286,6 +287,13 @@ def _warn(report: dict, config: BakeConfig) -> None:
     if config.shading.method != "auto" and config.quality != QualityOptions():
         print(f"baker: note: quality.target_rmse applies to method auto only; this bake is "
               f"method {config.shading.method} (--set method=auto to bake to the target)",
+              file=sys.stderr)
+    given = [f"{key} {value}" for key, value, default in (
+        ("horizon.directions", config.horizon.directions, HorizonOptions().directions),
+        ("rays.samples", config.rays.samples, RaysOptions().samples)) if value != default]
+    if config.shading.method == "auto" and given:
+        print(f"baker: note: method auto chooses horizon.directions and rays.samples itself; "
+              f"{' and '.join(given)} went unused (a fixed method bakes them)",
               file=sys.stderr)
     problem = report["atlas"]["cache_problem"]
     if problem:

@@ -101,6 +101,15 @@ def test_baker_bake_says_what_auto_chose(tmp_path):
     report = json.loads((tmp_path / "out" / "demo.bake.json").read_text())
     assert f"method auto chose {report['auto']['chosen']}: the cheapest" in proc.stdout
     assert report["method"] in ("horizon", "embree")
+    assert "went unused" not in proc.stderr
+
+
+def test_settings_auto_chooses_itself_are_said_to_go_unused(tmp_path):
+    proc = run("bake", "-o", tmp_path / "out", "--set", "method=auto", "--set",
+               "directions=8", "--set", "samples=99", "--set", "texels_per_unit=1", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert ("baker: note: method auto chooses horizon.directions and rays.samples itself; "
+            "horizon.directions 8 and rays.samples 99 went unused") in proc.stderr
 
 
 def test_auto_refuses_ambient_occlusion_before_any_work():
