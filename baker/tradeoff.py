@@ -109,8 +109,11 @@ def default_grid(base: BakeConfig) -> list[dict]:
 
 
 def grid_points(grid: Sequence[Mapping[str, Any]], base: BakeConfig,
-                source: str = "grid") -> list[SweepPoint]:
+                source: str = "grid", places: Sequence[str] = ()) -> list[SweepPoint]:
     """Every combination of every series of ``grid`` over ``base``, validated.
+
+    ``places`` may say where each series is written (``file:line:column``), for
+    the error messages.
 
     Combinations repeated across series, or differing only in settings their method
     does not read (``directions`` for Embree, ``samples`` for the horizon search),
@@ -125,7 +128,8 @@ def grid_points(grid: Sequence[Mapping[str, Any]], base: BakeConfig,
     base_data = base.to_dict()
     points, seen = [], set()
     for number, series in enumerate(grid, 1):
-        where = f"{source}: series {number}"
+        where = (f"{places[number - 1]}: series {number}" if number <= len(places)
+                 else f"{source}: series {number}")
         if not isinstance(series, Mapping) or not series:
             raise ConfigError(f"{where}: expected a mapping of settings to values or lists "
                               "of values, e.g. {method: embree, samples: [16, 64]}")
@@ -280,7 +284,7 @@ def sweep(scene: Scene, points: Sequence[SweepPoint], reference: BakeConfig,
 def tradeoff_file(path: str | Path | None, base: BakeConfig, out_dir: str | Path,
                   grid: Sequence[Mapping[str, Any]] | None = None,
                   reference: BakeConfig | None = None, grid_source: str = "grid",
-                  **options) -> dict:
+                  grid_places: Sequence[str] = (), **options) -> dict:
     """What ``baker tradeoff`` does: sweep a scene file and publish the tables and plot.
 
     Parameters
@@ -295,6 +299,9 @@ def tradeoff_file(path: str | Path | None, base: BakeConfig, out_dir: str | Path
         Default :func:`default_grid`.
     reference : BakeConfig, optional
         Default :func:`reference_config` of ``base``.
+    grid_source, grid_places
+        Where the grid came from, and each series' ``file:line:column``
+        (:func:`grid_points`), for the error messages.
     options
         Passed to :func:`sweep` (cache_dir, progress, cancel, threads).
 
@@ -302,7 +309,8 @@ def tradeoff_file(path: str | Path | None, base: BakeConfig, out_dir: str | Path
     -------
     dict, the summary of :func:`sweep` with ``files`` (the names written).
     """
-    points = grid_points(default_grid(base) if grid is None else grid, base, grid_source)
+    points = grid_points(default_grid(base) if grid is None else grid, base, grid_source,
+                         grid_places)
     reference = reference_config(base) if reference is None else reference
     section = differing_section(reference, base, SHARED_SECTIONS)
     if section:

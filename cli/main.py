@@ -31,7 +31,7 @@ from baker.config import (BakeConfig, HorizonOptions, QualityOptions, RaysOption
                           apply_overrides, config_from_dict)
 from baker.errors import BakerError, ConfigError
 
-from .yaml_input import parse_yaml, read_yaml_file
+from .yaml_input import list_item_places, parse_yaml, read_yaml_file
 
 EXIT_USAGE = 2
 EXIT_IO = 1
@@ -400,7 +400,9 @@ def _tradeoff(args) -> int:
                   f"RMSE {rmse:.4f}", file=sys.stderr, flush=True)
 
     summary = tradeoff_file(args.scene, config, args.out, grid=grid, reference=reference,
-                            grid_source=args.grid or "grid", cache_dir=_cache_dir(args),
+                            grid_source=args.grid or "grid",
+                            grid_places=list_item_places(args.grid) if args.grid else (),
+                            cache_dir=_cache_dir(args),
                             repeat=args.repeat,
                             progress=None if args.quiet else progress)
     if not args.quiet:

@@ -78,3 +78,13 @@ def read_yaml_file(path: str, what: str = "config"):
         raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}); save the {what} "
                           "as UTF-8") from None
     return parse_yaml(text, path)
+
+
+def list_item_places(path: str) -> list[str]:
+    """``path:line:column`` of each item of the top-level list in ``path`` (a YAML file
+    :func:`read_yaml_file` has read); empty when the document is not a list."""
+    node = yaml.compose(Path(path).read_text("utf-8"), Loader=ConfigLoader)
+    if not isinstance(node, yaml.SequenceNode):
+        return []
+    return [f"{path}:{item.start_mark.line + 1}:{item.start_mark.column + 1}"
+            for item in node.value]

@@ -162,12 +162,12 @@ def test_baker_tradeoff_writes_the_tables_the_plot_and_the_front(tmp_path):
 
 @pytest.mark.parametrize("extra, message", [
     (["--grid", "missing.yaml"], "missing.yaml: cannot read grid"),
-    (["--grid", "bad.yaml"], "bad.yaml: series 1: unknown key 'direction'"),
+    (["--grid", "bad.yaml"], "bad.yaml:2:3: series 2: unknown key 'direction'"),
     (["--reference-set", "samples=0"], "--reference-set: rays.samples = 0 is invalid"),
     (["--repeat", "0"], "--repeat 0: expected 1 to 100"),
 ])
 def test_tradeoff_bad_input_is_one_line_and_writes_nothing(tmp_path, extra, message):
-    (tmp_path / "bad.yaml").write_text("- {direction: [4]}\n")
+    (tmp_path / "bad.yaml").write_text("- {directions: [4]}\n- {direction: [4]}\n")
     proc = run("tradeoff", "-o", tmp_path / "out", *extra, cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [f"baker: error: {proc.stderr.split(': ', 2)[2]}"
