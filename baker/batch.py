@@ -33,7 +33,7 @@ import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 from . import __version__
 from .atomic import write_bytes_atomic
@@ -41,6 +41,9 @@ from .config import BakeConfig
 from .errors import BakerError
 from .memory import added_peak_mb, reset_peak
 from .publish import file_sha256
+
+if TYPE_CHECKING:  # the pipeline is imported where a job runs, not with the batch
+    from .pipeline import StageEvent
 
 #: what a manifest says it is; a file at the manifest's path without it is not replaced
 MANIFEST_FORMAT = "baker batch manifest 1"
@@ -96,7 +99,7 @@ class BatchEvent:
     running: int
     total: int
     seconds_left: float | None = None
-    stage: object = None
+    stage: StageEvent | None = None
 
 
 #: least seconds between two 'progress' reports of one bake's stage (starts and ends
