@@ -389,7 +389,10 @@ def run_batch(jobs: Sequence[BatchJob], manifest_path: str | Path, workers: int 
             pending[pool.submit(run_job, entry.job, threads, cache_dir, report)] = entry
             emit("started", entry.job.name, {})
         for future in pool.as_completed(list(pending)) if pending else ():
-            outcome = future.result()
+            try:
+                outcome = future.result()
+            except SystemExit:  # a worker stopped by Ctrl-C before this process saw it
+                raise KeyboardInterrupt from None
             with lock:
                 entry = pending.pop(future)
                 counts[outcome["status"]] += 1
